@@ -1,8 +1,200 @@
-"""``kneetribo implant`` commands (work in progress)."""
+"""``kneetribo implant`` commands: measure the implant geometry, compute contact velocities."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
 
 import click
+
+from kneetribo.errors import InputError
+
+_AXIS_CHOICES = ["+x", "-x", "+y", "-y", "+z", "-z"]
 
 
 @click.group()
 def implant() -> None:
-    """Stage commands: implant."""
+    """Stage 2: implant geometry from STL and per-compartment contact velocities."""
+
+
+@implant.command("measure")
+@click.argument("femoral", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("tibial", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--side", type=click.Choice(["right", "left"]), default="right", show_default=True)
+@click.option(
+    "--units",
+    type=click.Choice(["auto", "m", "mm"]),
+    default="auto",
+    show_default=True,
+    help="Length unit of the STL coordinates; 'auto' infers it from the part's size.",
+)
+@click.option("--anterior-axis", type=click.Choice(_AXIS_CHOICES), default="-x", show_default=True)
+@click.option("--superior-axis", type=click.Choice(_AXIS_CHOICES), default="+y", show_default=True)
+@click.option(
+    "--medial-axis",
+    type=click.Choice(_AXIS_CHOICES),
+    default=None,
+    help="File axis pointing medial [default: +z for a right knee, -z for a left one, as in "
+    "the Grand Challenge files].",
+)
+@click.option(
+    "--gap-tolerance-mm",
+    type=float,
+    default=0.25,
+    show_default=True,
+    help="Gap below which the seated frontal profiles count as the line contact.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write the ImplantGeometry JSON (input of 'implant velocities' and stage 3).",
+)
+def measure(
+    femoral: Path,
+    tibial: Path,
+    side: str,
+    units: str,
+    anterior_axis: str,
+    superior_axis: str,
+    medial_axis: str | None,
+    gap_tolerance_mm: float,
+    as_json: bool,
+    out: Path | None,
+) -> None:
+    """Measure radii, contact lengths and condyle spacing from FEMORAL and TIBIAL surfaces.
+
+    Give the articulating surfaces (e.g. the Grand Challenge *_contact.stl files), in frames
+    that share their axes and medial-lateral origin.
+    """
+    from kneetribo.stages.implant import ImplantGeometry, measure_stl, measurement_summary
+
+    measurement = measure_stl(
+        femoral,
+        tibial,
+        side=side,
+        units=units,
+        anterior_axis=anterior_axis,
+        superior_axis=superior_axis,
+        medial_axis=medial_axis,
+        gap_tolerance_m=gap_tolerance_mm * 1e-3,
+    )
+    summary = measurement_summary(measurement)
+    if out is not None:
+        geometry = ImplantGeometry.from_measurement(measurement, (femoral.name, tibial.name))
+        geometry.to_json(out)
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+    else:
+        click.echo(_measurement_table(summary, measurement))
+    if out is not None and not as_json:
+        click.echo(f"geometry written to {out}")
+
+
+def _measurement_table(summary: dict, measurement) -> str:
+    def mm(value: float) -> str:
+        return f"{value * 1e3:8.2f}"
+
+    def um(value: float) -> str:
+        return f"{value * 1e6:8.2f}"
+
+    rows = [
+        f"{'':34s}{'medial':>10s}{'lateral':>10s}",
+        f"{'femoral sagittal radius R_f [mm]':34s}  {mm(summary['R_femur_medial_m'])}"
+        f"  {mm(summary['R_femur_lateral_m'])}",
+        f"{'  fit RMS residual [um]':34s}  {um(summary['R_femur_medial_rms_residual_m'])}"
+        f"  {um(summary['R_femur_lateral_rms_residual_m'])}",
+        f"{'tibial dish radius R_t [mm]':34s}  {mm(summary['R_tibia_medial_m'])}"
+        f"  {mm(summary['R_tibia_lateral_m'])}",
+        f"{'  fit RMS residual [um]':34s}  {um(summary['R_tibia_medial_rms_residual_m'])}"
+        f"  {um(summary['R_tibia_lateral_rms_residual_m'])}",
+        f"{'contact length l [mm]':34s}  {mm(summary['contact_length_medial_m'])}"
+        f"  {mm(summary['contact_length_lateral_m'])}",
+    ]
+    arcs = [measurement.medial.femur.arc_deg, measurement.lateral.femur.arc_deg]
+    rows.append(
+        f"{'femoral arc fitted [deg]':34s}" + "".join(f"  {a[0]:4.0f}..{a[1]:<3.0f}" for a in arcs)
+    )
+    rows.append(f"condyle spacing d [mm]            {mm(summary['condyle_spacing_m'])}")
+    unit = measurement.length_unit + (" (inferred)" if measurement.length_unit_inferred else "")
+    rows.append(f"input unit: {unit}; gap tolerance {measurement.gap_tolerance_m * 1e3:g} mm")
+    return "\n".join(rows)
+
+
+@implant.command("velocities")
+@click.argument("kinematics", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--geometry",
+    "geometry_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="ImplantGeometry JSON (from 'implant measure --out').",
+)
+@click.option(
+    "--cycle-duration",
+    type=float,
+    default=None,
+    help="Gait-cycle duration [s]; the time column is then read as % of the cycle.",
+)
+@click.option(
+    "--cutoff-hz",
+    type=float,
+    default=6.0,
+    show_default=True,
+    help="Zero-phase low-pass cut-off applied before differentiating (0 = no filter).",
+)
+@click.option(
+    "--flexion-sign",
+    type=click.Choice(["+1", "-1"]),
+    default="+1",
+    show_default=True,
+    help="Sign of knee_angle_* in flexion (+1 Rajagopal 2016, -1 gait2392).",
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="Velocities CSV; the figure is written next to it with a .png suffix.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the peak values as JSON.")
+def velocities(
+    kinematics: Path,
+    geometry_path: Path,
+    cycle_duration: float | None,
+    cutoff_hz: float,
+    flexion_sign: str,
+    out: Path,
+    as_json: bool,
+) -> None:
+    """Per-compartment surface velocities from KINEMATICS (.sto/.mot) and an implant geometry.
+
+    Writes time_s, u_fem_medial_m_per_s, u_tib_medial_m_per_s, u_fem_lateral_m_per_s,
+    u_tib_lateral_m_per_s (+ anterior, relative to the moving contact point), then the
+    entrainment, sliding, slide/roll ratio and contact-point columns.
+    """
+    from kneetribo.stages.implant import run_velocities, velocity_summary
+
+    if cutoff_hz < 0:
+        raise InputError(f"--cutoff-hz must be positive (or 0 for no filter), not {cutoff_hz}")
+    result, csv_path, figure = run_velocities(
+        kinematics,
+        geometry_path,
+        out,
+        cycle_duration_s=cycle_duration,
+        cutoff_hz=cutoff_hz or None,
+        flexion_sign=float(flexion_sign),
+    )
+    summary = velocity_summary(result)
+    summary["csv"] = str(csv_path)
+    summary["figure"] = str(figure)
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+        return
+    click.echo(f"velocities written to {csv_path}, figure {figure}")
+    for name in ("medial", "lateral"):
+        parts = []
+        for key in ("u_fem", "u_tib", "entrainment", "sliding"):
+            value = summary[f"peak_{key}_{name}_m_per_s"]
+            parts.append(f"{key} {value * 1e3:+.1f} mm/s")
+        click.echo(f"  {name:7s} peaks: " + ", ".join(parts))

@@ -1,8 +1,123 @@
-"""``kneetribo msk`` commands (work in progress)."""
+"""``kneetribo msk``: stage 1, gait trial → knee joint reaction per gait cycle (OpenSim 4.6)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
 
 import click
 
 
-@click.group()
-def msk() -> None:
-    """Stage commands: msk."""
+@click.command()
+@click.argument("trial", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option(
+    "--grf",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="Force-plate data (.mot/.sto); default: the external-loads file's datafile.",
+)
+@click.option(
+    "--external-loads",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="OpenSim ExternalLoads XML mapping the plates to the feet.",
+)
+@click.option("--mass", type=float, required=True, help="Subject mass [kg].")
+@click.option("--height", type=float, default=None, help="Subject height [m].")
+@click.option(
+    "--static",
+    "static",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="Static trial (.trc) for scaling and marker placement.",
+)
+@click.option(
+    "--subject-model",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="Without a static trial: a subject model carrying the markers (e.g. DM.osim).",
+)
+@click.option("--side", type=click.Choice(["right", "left"]), default="right", show_default=True)
+@click.option(
+    "--out",
+    "out",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Output folder (results, figure, summary, and the step cache in cache/).",
+)
+@click.option(
+    "--cache",
+    "cache",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Step cache folder (default OUT/cache).",
+)
+@click.option("--max-cycles", type=int, default=None, help="Simulate at most this many cycles.")
+@click.option("--activation-exponent", type=float, default=5.0, show_default=True)
+@click.option(
+    "--grf-lowpass",
+    type=float,
+    default=6.0,
+    show_default=True,
+    help="Low-pass cut-off of the ground reactions [Hz]; 0 keeps them unfiltered.",
+)
+def msk(
+    trial,
+    grf,
+    external_loads,
+    mass,
+    height,
+    static,
+    subject_model,
+    side,
+    out,
+    cache,
+    max_cycles,
+    activation_exponent,
+    grf_lowpass,
+) -> None:
+    """Scale → IK → ID → static optimisation → knee joint reaction for TRIAL.trc.
+
+    Writes, per complete gait cycle of SIDE, a NetCDF dataset and a CSV (knee reaction force
+    and moment in the tibia frame, total force in N and BW, knee coordinates, residuals,
+    marker errors), a figure of the total knee force in BW (mean ± SD) and a summary JSON.
+    """
+    from kneetribo.msk.opensim_tools import OpenSimToolError
+    from kneetribo.msk.pipeline import MskSettings, run_msk
+
+    settings = MskSettings(
+        side=side,
+        max_cycles=max_cycles,
+        activation_exponent=activation_exponent,
+        grf_lowpass_hz=grf_lowpass if grf_lowpass > 0 else None,
+    )
+    try:
+        result = run_msk(
+            trial,
+            mass_kg=mass,
+            out_dir=out,
+            grf_file=grf,
+            external_loads_file=external_loads,
+            static_trc=static,
+            subject_model=subject_model,
+            height_m=height,
+            settings=settings,
+            cache_dir=cache,
+        )
+    except OpenSimToolError as exc:
+        click.echo(f"kneetribo: OpenSim failed: {exc}", err=True)
+        sys.exit(1)
+    for k, (a, b) in enumerate(result.cycles_s, start=1):
+        click.echo(
+            f"cycle {k} ({a:.3f}–{b:.3f} s): peak knee force {result.peak_force_bw[k - 1]:.2f} BW "
+            f"(first peak {result.peak_force_bw_first_half[k - 1]:.2f}, second "
+            f"{result.peak_force_bw_second_half[k - 1]:.2f})"
+        )
+    click.echo(
+        f"pelvis residual force mean {result.residual_force_n['mean']:.1f} N, max "
+        f"{result.residual_force_n['max']:.1f} N; moment mean "
+        f"{result.residual_moment_nm['mean']:.1f} N·m, max "
+        f"{result.residual_moment_nm['max']:.1f} N·m"
+    )
+    click.echo(
+        f"marker error RMS mean {1e3 * result.marker_rms_m['mean']:.1f} mm, max marker error "
+        f"{1e3 * result.marker_max_m['max']:.1f} mm; SO failed frames: "
+        f"{len(result.so_failed_times_s)}"
+    )
+    click.echo(f"results in {out}")

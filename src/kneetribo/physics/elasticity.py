@@ -1,0 +1,73 @@
+"""Elastic deformation of a half-space under a line-contact pressure (plane strain).
+
+For a pressure ``p(s)`` acting on the surface of an elastic half-space in plane strain, the
+normal surface displacement is (Johnson 1985, eq. 2.25b; Venner & Lubrecht 2000, ch. 5)
+
+    delta(x) = -(4 / (pi E')) * integral p(s) ln|x - s| ds + const,
+
+with ``E'`` the reduced modulus. The constant is undetermined in 2-D (the displacement of a
+half-space under a line load grows logarithmically with distance); it is absorbed in the
+rigid-body separation ``h0`` of the film equation. Here the datum is ``const = 0`` in the
+dimensionless form below.
+
+Dimensionless form, with ``x = a X``, ``p = p_H P``, ``delta = (a²/R) D`` and the Hertz relation
+``p_H = E' a / (4 R)``:
+
+    D(X) = -(1/pi) * integral P(S) ln|X - S| dS.
+
+The discrete operator takes the pressure piecewise constant on cells of width ``dX`` centred
+on the nodes of a uniform grid, and integrates the kernel exactly over each cell. On a uniform
+grid the matrix is Toeplitz, so it is built once from one row.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import toeplitz
+
+
+def _x_log_x_minus_x(u: np.ndarray) -> np.ndarray:
+    """Antiderivative of ``ln|u|``, ``u ln|u| - u``, with its limit 0 at ``u = 0``."""
+    out = -u.copy()
+    nonzero = u != 0
+    out[nonzero] += u[nonzero] * np.log(np.abs(u[nonzero]))
+    return out
+
+
+def line_contact_influence_coefficients(nodes: int, spacing: float) -> np.ndarray:
+    """First row of the dimensionless influence matrix ``D_i = sum_j K_ij P_j``.
+
+    ``K_ij = -(1/pi) * integral over cell j of ln|X_i - S| dS`` depends only on ``|i - j|``.
+
+    Parameters
+    ----------
+    nodes : int
+        Number of grid nodes.
+    spacing : float
+        Uniform node spacing ``dX`` [-].
+
+    Returns
+    -------
+    numpy.ndarray
+        ``k[m] = K_{i, i+m}`` for ``m = 0 .. nodes-1``.
+    """
+    offset = np.arange(nodes, dtype=float) * spacing
+    upper = _x_log_x_minus_x(offset + 0.5 * spacing)
+    lower = _x_log_x_minus_x(offset - 0.5 * spacing)
+    return -(upper - lower) / np.pi
+
+
+def line_contact_influence_matrix(nodes: int, spacing: float) -> np.ndarray:
+    """Dense symmetric Toeplitz influence matrix ``K`` (``nodes × nodes``), built once."""
+    return toeplitz(line_contact_influence_coefficients(nodes, spacing))
+
+
+def hertz_deformation_inside(x_over_a) -> np.ndarray:
+    """Closed-form ``D(X)`` for the Hertz pressure ``P = sqrt(1 - X²)``, for ``|X| <= 1``.
+
+    ``-(1/pi) * integral_{-1}^{1} sqrt(1 - S²) ln|X - S| dS = -X²/2 + 1/4 + ln(2)/2``
+    (Johnson 1985, sec. 5.6): inside the contact the deformation cancels the parabolic gap,
+    which is what makes the Hertz pressure the dry-contact solution. Used as a test oracle.
+    """
+    x = np.asarray(x_over_a, dtype=float)
+    return -0.5 * x**2 + 0.25 + 0.5 * np.log(2.0)

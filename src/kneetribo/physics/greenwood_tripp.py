@@ -1,0 +1,215 @@
+"""Greenwood–Tripp asperity contact pressure of two rough surfaces.
+
+The asperity (solid) contact pressure of two nominally flat rough surfaces with a combined
+Gaussian height distribution of RMS ``sigma`` separated by the mean gap ``h``
+(Greenwood & Tripp 1970; form as in SPEC.md) is
+
+    p_a(lambda) = K * E* * F_{5/2}(lambda),      lambda = h / sigma,
+    K = (16 sqrt(2) / 15) * pi * (n beta sigma)**2 * sqrt(sigma / beta),
+
+with ``n`` the asperity density [1/m²], ``beta`` the asperity summit radius [m], ``E*``
+Johnson's contact modulus (``E' / 2``, see :mod:`kneetribo.physics.materials`) and
+
+    F_n(lambda) = (2 pi)^(-1/2) * integral_lambda^inf (s - lambda)^n exp(-s²/2) ds.
+
+``F_{5/2}`` is tabulated here from the integral itself by adaptive quadrature and interpolated
+with cubic Hermite polynomials on ``log F_{5/2}`` using the exact derivative
+``dF_{5/2}/dlambda = -(5/2) F_{3/2}``. The widely used power-law and polynomial fits are off by
+10–70 % above lambda = 2 (SPEC.md), where a knee implant operates.
+
+References
+----------
+Greenwood, J. A., Tripp, J. H. (1970). The contact of two nominally flat rough surfaces.
+*Proc. Inst. Mech. Eng.* 185, 625–633.
+Greenwood, J. A., Williamson, J. B. P. (1966). Contact of nominally flat surfaces.
+*Proc. R. Soc. Lond. A* 295, 300–319.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from scipy import integrate
+
+#: Range and spacing of the F_{5/2} table in lambda. Below the range (interpenetration of more
+#: than 10 sigma, never reached by a converged solution) log F is extrapolated linearly; above
+#: it F_{5/2} < 1e-34 and is taken as 0.
+TABLE_LAMBDA_MIN = -10.0
+TABLE_LAMBDA_MAX = 12.0
+TABLE_LAMBDA_STEP = 0.02
+
+
+def greenwood_tripp_integral(order: float, film_parameter: float) -> float:
+    """``F_n(lambda)`` by adaptive quadrature (slow; for tables and tests).
+
+    Parameters
+    ----------
+    order : float
+        ``n`` (5/2 for the asperity pressure, 3/2 for its derivative, 1 for the contact area).
+    film_parameter : float
+        ``lambda = h / sigma`` [-].
+    """
+    lam = float(film_parameter)
+
+    def integrand(t: float) -> float:
+        return t**order * np.exp(-0.5 * (t + lam) ** 2)
+
+    # The integrand lives on a scale of min(1, 1/|lambda|) next to t = max(0, -lambda):
+    # splitting there keeps quad accurate in the far tail, where F is ~1e-30.
+    scale = 1.0 / max(1.0, abs(lam))
+    peak = max(0.0, -lam)
+    breaks = [0.0, peak + scale, peak + 10.0 * scale + 10.0]
+    total = 0.0
+    for lo, hi in zip(breaks[:-1], breaks[1:], strict=True):
+        value, _ = integrate.quad(integrand, lo, hi, epsabs=0.0, epsrel=1e-13, limit=200)
+        total += value
+    value, _ = integrate.quad(integrand, breaks[-1], np.inf, epsabs=0.0, epsrel=1e-13)
+    return (total + value) / np.sqrt(2.0 * np.pi)
+
+
+@dataclass(frozen=True)
+class _HermiteTable:
+    lam0: float
+    step: float
+    log_f: np.ndarray
+    dlog_f: np.ndarray
+
+
+@lru_cache(maxsize=1)
+def _f52_table() -> _HermiteTable:
+    lam = np.arange(TABLE_LAMBDA_MIN, TABLE_LAMBDA_MAX + 0.5 * TABLE_LAMBDA_STEP, TABLE_LAMBDA_STEP)
+    f52 = np.array([greenwood_tripp_integral(2.5, v) for v in lam])
+    f32 = np.array([greenwood_tripp_integral(1.5, v) for v in lam])
+    return _HermiteTable(
+        lam0=float(lam[0]),
+        step=TABLE_LAMBDA_STEP,
+        log_f=np.log(f52),
+        dlog_f=-2.5 * f32 / f52,
+    )
+
+
+def f52(film_parameter) -> np.ndarray:
+    """``F_{5/2}(lambda)`` from the table (relative error < 1e-6 on the table's range)."""
+    return f52_with_derivative(film_parameter)[0]
+
+
+def f52_with_derivative(film_parameter) -> tuple[np.ndarray, np.ndarray]:
+    """``F_{5/2}(lambda)`` and ``dF_{5/2}/dlambda``, interpolated consistently.
+
+    The derivative is that of the interpolant itself (C¹ cubic Hermite in ``log F``), so a
+    Newton solver using it sees exactly the function it solves with.
+
+    Parameters
+    ----------
+    film_parameter : array_like
+        ``lambda = h / sigma`` [-].
+
+    Returns
+    -------
+    value, derivative : numpy.ndarray
+        ``F_{5/2}`` [-] and its derivative [-], same shape as ``film_parameter``.
+    """
+    table = _f52_table()
+    lam = np.asarray(film_parameter, dtype=float)
+    last = table.log_f.size - 1
+    u = (lam - table.lam0) / table.step
+    i = np.clip(np.floor(u).astype(np.intp), 0, last - 1)
+    t = np.clip(u - i, 0.0, 1.0)
+    h = table.step
+    y0, y1 = table.log_f[i], table.log_f[i + 1]
+    m0, m1 = table.dlog_f[i], table.dlog_f[i + 1]
+    t2, t3 = t * t, t * t * t
+    log_f = (
+        (2 * t3 - 3 * t2 + 1) * y0
+        + (t3 - 2 * t2 + t) * h * m0
+        + (-2 * t3 + 3 * t2) * y1
+        + (t3 - t2) * h * m1
+    )
+    dlog_f = ((6 * t2 - 6 * t) * (y0 - y1)) / h + (3 * t2 - 4 * t + 1) * m0 + (3 * t2 - 2 * t) * m1
+    below = u < 0.0
+    if np.any(below):
+        # linear extrapolation of log F keeps F positive, smooth and monotone
+        log_f = np.where(below, table.log_f[0] + (lam - table.lam0) * table.dlog_f[0], log_f)
+        dlog_f = np.where(below, table.dlog_f[0], dlog_f)
+    value = np.exp(log_f)
+    derivative = value * dlog_f
+    above = u > last
+    if np.any(above):
+        value = np.where(above, 0.0, value)
+        derivative = np.where(above, 0.0, derivative)
+    return value, derivative
+
+
+@dataclass(frozen=True)
+class AsperityParameters:
+    """Greenwood–Tripp surface parameters, named and with their source.
+
+    Attributes
+    ----------
+    name : str
+        Short name used on the command line (``--asperity NAME``).
+    density_radius_roughness : float
+        ``n beta sigma`` [-], the product of asperity density [1/m²], summit radius [m] and
+        combined RMS roughness [m].
+    roughness_over_radius : float
+        ``sigma / beta`` [-].
+    source : str
+        Where the values come from, or how they were calibrated.
+    """
+
+    name: str
+    density_radius_roughness: float
+    roughness_over_radius: float
+    source: str
+
+    def __post_init__(self) -> None:
+        if not self.density_radius_roughness > 0 or not self.roughness_over_radius > 0:
+            raise ValueError(f"asperity set {self.name!r}: n*beta*sigma and sigma/beta must be > 0")
+
+    @property
+    def coefficient(self) -> float:
+        """``K = (16 sqrt 2 / 15) pi (n beta sigma)² sqrt(sigma/beta)`` [-]."""
+        return (
+            16.0
+            * np.sqrt(2.0)
+            / 15.0
+            * np.pi
+            * self.density_radius_roughness**2
+            * np.sqrt(self.roughness_over_radius)
+        )
+
+
+def asperity_pressure_Pa(
+    film_thickness_m, roughness_rms_m: float, parameters: AsperityParameters, johnson_modulus_Pa
+) -> np.ndarray:
+    """Greenwood–Tripp asperity contact pressure ``p_a`` [Pa].
+
+    Parameters
+    ----------
+    film_thickness_m : array_like
+        Mean separation ``h`` [m].
+    roughness_rms_m : float
+        Combined RMS roughness ``sigma = sqrt(sigma_1² + sigma_2²)`` [m].
+    parameters : AsperityParameters
+    johnson_modulus_Pa : float
+        ``E* = E'/2`` [Pa].
+    """
+    lam = np.asarray(film_thickness_m, dtype=float) / roughness_rms_m
+    return parameters.coefficient * johnson_modulus_Pa * f52(lam)
+
+
+def calibrate_density_radius_roughness(
+    target_pressure_Pa: float,
+    target_film_parameter: float,
+    johnson_modulus_Pa: float,
+    roughness_over_radius: float,
+) -> float:
+    """``n beta sigma`` for which ``p_a(lambda_target) = p_target`` at a given ``sigma/beta``.
+
+    A closed-form, reproducible one-point calibration: ``K E* F_{5/2}(lambda) = p`` solved for
+    ``n beta sigma``.
+    """
+    k = target_pressure_Pa / (johnson_modulus_Pa * float(f52(target_film_parameter)))
+    return float(np.sqrt(k / (16.0 * np.sqrt(2.0) / 15.0 * np.pi * np.sqrt(roughness_over_radius))))

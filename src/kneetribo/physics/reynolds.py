@@ -1,0 +1,190 @@
+"""Finite-volume discretisation of the transient 1-D Reynolds equation with penalty cavitation.
+
+Dimensional equation (isoviscous, incompressible; SPEC.md restores the minus signs the paper
+lost):
+
+    d/dx( rho h³/(12 eta) dp/dx ) - d/dx( rho h u_m ) - d/dt( rho h ) = 0.
+
+With ``x = a X``, ``p = p_H P``, ``h = (a²/R) H``, ``t = (a / u_ref) T`` and ``U = u_m / u_ref``
+it reads
+
+    d/dX( eps H³ dP/dX - U H ) - dH/dT = 0,       eps = a³ p_H / (12 eta R² u_ref).
+
+The unknowns live on the nodes of a uniform grid; the flux
+``Phi = eps H³ dP/dX - U H`` is evaluated on the faces between nodes — the Poiseuille part
+with centred differences (arithmetic face mean of ``H³``), the Couette part with a
+second-order upwind face film (:func:`couette_face_film`) — so the discrete equation is the
+exact balance of the fluxes through the faces of each node's control volume: mass is
+conserved cell by cell. ``-Phi`` is the dimensionless volume flow per unit length in +x.
+
+Cavitation uses the penalty method of Wu (1986): the term ``- xi * min(P, 0)`` added to each
+node's balance makes the Reynolds residual unsatisfiable with ``P < 0`` except at
+``P ~ -O(1/xi)``, which approximates the complementarity problem ``P >= 0``, Reynolds ``<= 0``
+(the Reynolds / Swift–Stieber outlet condition) without tracking the free boundary.
+
+References
+----------
+Wu, S. R. (1986). A penalty formulation and numerical approximation of the Reynolds–Hertz
+problem of elastohydrodynamic lubrication. *Int. J. Eng. Sci.* 24, 1001–1013.
+Habchi, W. (2018). *Finite Element Modeling of Elastohydrodynamic Lubrication Problems*.
+Wiley, ch. 4.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ReynoldsBands:
+    """Banded partial derivatives of the node residuals with respect to P and H.
+
+    ``p[o][i] = dR_i/dP_{i+o}`` for offsets ``o`` in -1..1 and ``h[o][i] = dR_i/dH_{i+o}``
+    for ``o`` in -2..2 (length-N arrays; entries pointing outside the grid are 0).
+    """
+
+    p: dict[int, np.ndarray]
+    h: dict[int, np.ndarray]
+
+
+def couette_face_film(film, entrainment: float) -> np.ndarray:
+    """Film on the N-1 faces for the Couette flux: second-order upwind.
+
+    ``H_{i+1/2} = (3 H_i - H_{i-1})/2`` for ``U >= 0`` (mirrored for ``U < 0``), first-order
+    upwind on the face next to the boundary it has no second upwind node for. Central
+    differences of the wedge term oscillate once the cell Péclet number ``U dX / (eps H²)``
+    exceeds 2, which happens in the thin outlet constriction of a soft contact; second-order
+    upwinding (Venner & Lubrecht 2000, sec. 4.5) keeps second-order accuracy and stays
+    stable there. At ``U = 0`` the flux vanishes for either choice, so it is continuous
+    through an entrainment reversal.
+    """
+    face = np.empty(film.size - 1)
+    if entrainment >= 0:
+        face[0] = film[0]
+        face[1:] = 1.5 * film[1:-1] - 0.5 * film[:-2]
+    else:
+        face[-1] = film[-1]
+        face[:-1] = 1.5 * film[1:-1] - 0.5 * film[2:]
+    return face
+
+
+def face_flux(pressure, film, spacing: float, eps: float, entrainment: float) -> np.ndarray:
+    """Dimensionless face flux ``Phi_{i+1/2} = eps <H³> (P_{i+1}-P_i)/dX - U H_up`` (N-1 faces)."""
+    h3_face = 0.5 * (film[:-1] ** 3 + film[1:] ** 3)
+    return eps * h3_face * (pressure[1:] - pressure[:-1]) / spacing - entrainment * (
+        couette_face_film(film, entrainment)
+    )
+
+
+#: Width of the C¹ rounding of min(P, 0) in the penalty term, in units of p_H. The kink of
+#: min(P, 0) makes the Jacobian jump when a node's pressure crosses zero, and a Newton
+#: iteration can then cycle between two cavitated sets; rounding it over a width far below any
+#: pressure of interest (the penalty leaves ~1e-6 p_H of negative pressure anyway) removes that.
+PENALTY_ROUNDING = 1e-4
+
+
+def negative_part(pressure, width: float = PENALTY_ROUNDING) -> tuple[np.ndarray, np.ndarray]:
+    """C¹ rounding of ``min(P, 0)`` and its derivative.
+
+    ``P + w/2`` below ``-w``, ``-P²/(2w)`` on ``[-w, 0]`` and 0 above: exact outside the
+    rounding interval, continuous with a continuous slope everywhere.
+    """
+    p = np.asarray(pressure)
+    value = np.where(p < -width, p + 0.5 * width, np.where(p < 0.0, -0.5 * p * p / width, 0.0))
+    slope = np.where(p < -width, 1.0, np.where(p < 0.0, -p / width, 0.0))
+    return value, slope
+
+
+def cell_residual(
+    pressure,
+    film,
+    film_rate,
+    spacing: float,
+    eps: float,
+    entrainment: float,
+    penalty: float,
+) -> np.ndarray:
+    """Residual of each interior node's volume balance (N-2 values; boundary rows are not here).
+
+    ``R_i = Phi_{i+1/2} - Phi_{i-1/2} - dX * dH_i/dT - penalty * min(P_i, 0)``, with
+    ``min(P, 0)`` rounded by :func:`negative_part`.
+
+    Parameters
+    ----------
+    pressure, film, film_rate : numpy.ndarray
+        ``P``, ``H`` and ``dH/dT`` at the N nodes.
+    spacing : float
+        ``dX``.
+    eps, entrainment : float
+        ``eps`` and ``U`` of the module docstring.
+    penalty : float
+        Cavitation penalty ``xi * dX`` (dimensionless, large).
+    """
+    flux = face_flux(pressure, film, spacing, eps, entrainment)
+    interior = slice(1, -1)
+    return (
+        flux[1:]
+        - flux[:-1]
+        - spacing * film_rate[interior]
+        - penalty * negative_part(pressure[interior])[0]
+    )
+
+
+def cell_residual_bands(
+    pressure,
+    film,
+    spacing: float,
+    eps: float,
+    entrainment: float,
+    penalty: float,
+    film_rate_coefficient: float,
+) -> ReynoldsBands:
+    """Exact banded Jacobian of :func:`cell_residual` for all N rows.
+
+    Boundary rows (0 and N-1) are the Dirichlet conditions ``P = 0``: ``dR/dP = 1``,
+    ``dR/dH = 0``. ``film_rate_coefficient`` is ``d(dH_i/dT)/dH_i`` of the time discretisation
+    (``a0`` of BDF; 0 for a steady problem).
+    """
+    n = film.size
+    faces = n - 1
+    h3_face = 0.5 * (film[:-1] ** 3 + film[1:] ** 3)
+    dp = (pressure[1:] - pressure[:-1]) / spacing
+    g = eps * h3_face / spacing  # dPhi_f/dP_{f+1} = g_f, dPhi_f/dP_f = -g_f
+    # dPhi_f/dH_{f+k} for k = -1, 0, 1, 2 (column k+1)
+    c = np.zeros((faces, 4))
+    c[:, 1] = 1.5 * eps * film[:-1] ** 2 * dp
+    c[:, 2] = 1.5 * eps * film[1:] ** 2 * dp
+    u = entrainment
+    if u >= 0:
+        c[0, 1] -= u
+        c[1:, 1] -= 1.5 * u
+        c[1:, 0] += 0.5 * u
+    else:
+        c[-1, 2] -= u
+        c[:-1, 2] -= 1.5 * u
+        c[:-1, 3] += 0.5 * u
+
+    rows = slice(1, n - 1)  # interior node i uses face i (right) and face i-1 (left)
+    right, left = c[1:], c[:-1]
+    h = {o: np.zeros(n) for o in (-2, -1, 0, 1, 2)}
+    # dR_i/dH_{i+o} = c_i[o] - c_{i-1}[o+1]
+    for o in (-2, -1, 0, 1, 2):
+        value = np.zeros(n - 2)
+        if -1 <= o <= 2:
+            value += right[:, o + 1]
+        if -1 <= o + 1 <= 2:
+            value -= left[:, o + 2]
+        h[o][rows] = value
+    h[0][rows] -= spacing * film_rate_coefficient
+    # the second-upwind neighbour of the first/last interior row lies outside the grid
+    h[-2][1] = 0.0
+    h[2][n - 2] = 0.0
+
+    p = {o: np.zeros(n) for o in (-1, 0, 1)}
+    p[0][:] = 1.0
+    p[-1][rows] = g[:-1]
+    p[1][rows] = g[1:]
+    p[0][rows] = -(g[1:] + g[:-1]) - penalty * negative_part(pressure[1:-1])[1]
+    return ReynoldsBands(p=p, h=h)

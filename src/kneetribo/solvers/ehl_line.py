@@ -1,0 +1,1087 @@
+"""Steady and transient mixed-EHL line-contact solver (full-system Newton, BDF2 in time).
+
+The unknowns on a uniform grid of ``N`` nodes are the total pressure ``Q = P + P_a`` at every
+node and the rigid-body separation ``H0``; everything else follows from them:
+
+    H   = H0 + X²/2 + K Q                       (film: rigid gap + elastic deformation)
+    P_a = A F_{5/2}(H / Sigma)                  (Greenwood–Tripp asperity pressure)
+    P   = Q - P_a                               (fluid pressure)
+
+and the ``N + 1`` equations are the finite-volume Reynolds balance of each interior node with
+penalty cavitation (:mod:`kneetribo.physics.reynolds`), ``P = 0`` at the two ends, and the
+load balance ``integral Q dX = W``. They are solved together by Newton's method (the
+"full-system" approach of Habchi 2018) with the exact Jacobian
+
+    dR/dQ = J_P + (J_H - J_P diag(P_a')) K,     dR/dH0 = (J_H - J_P diag(P_a')) 1,
+
+where ``J_P`` and ``J_H`` are the tridiagonal Reynolds partials: the Jacobian is a tridiagonal
+matrix times the dense influence matrix plus a tridiagonal one, assembled in O(N²) without
+re-assembling ``K``. In time the solver uses a simplified (chord) Newton iteration that keeps
+the LU factorisation of the Jacobian across iterations and time steps while the iteration
+contracts fast, and refactors only when it does not — the "reused factorisations" that make a
+gait cycle of 500+ steps cost about as much as a few dozen steady solves.
+
+Variables are dimensionless on the Hertz values at a reference time ``t_ref`` (SPEC.md):
+``X = x/a``, ``P = p/p_H``, ``H = h R/a²``, ``T = t u_ref/a``. The time integrator is the
+variable-step, second-order backward differentiation formula (BDF2), started with one backward
+Euler step from the converged initial state, with a local error estimate from the difference of
+the corrector and a quadratic predictor and step-size control; a step whose Newton iteration
+fails is retried with a quarter of the step.
+
+References
+----------
+Habchi, W. (2018). *Finite Element Modeling of Elastohydrodynamic Lubrication Problems*.
+Wiley. Hairer, E., Wanner, G. (1996). *Solving Ordinary Differential Equations II*, Springer,
+sec. IV.8 (simplified Newton iterations and their stopping criterion) and III.5 (variable-step
+BDF). Marian, M. et al. (2021). Towards the understanding of lubrication mechanisms in total
+knee replacements. *Tribol. Int.* 156, 106809.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.linalg import lu_factor, lu_solve
+
+from kneetribo.errors import ConvergenceError
+from kneetribo.physics import greenwood_tripp, hertz, reynolds
+from kneetribo.physics.elasticity import line_contact_influence_matrix
+from kneetribo.physics.greenwood_tripp import AsperityParameters
+
+
+@dataclass(frozen=True)
+class LineContact:
+    """A lubricated line contact: geometry, elasticity, lubricant and roughness (SI units).
+
+    Attributes
+    ----------
+    radius_m : float
+        Equivalent radius ``R`` in the rolling plane [m] (:func:`hertz.equivalent_radius`).
+    reduced_modulus_Pa : float
+        ``E'`` [Pa] (:func:`kneetribo.physics.materials.reduced_modulus`).
+    viscosity_Pa_s : float
+        Dynamic viscosity ``eta`` [Pa s] (isoviscous).
+    roughness_rms_m : float
+        Combined RMS roughness ``sigma`` [m]; 0 means smooth surfaces (no asperity contact).
+    asperity : AsperityParameters or None
+        Greenwood–Tripp parameters; required when ``roughness_rms_m > 0``.
+    density_kg_per_m3 : float
+        Lubricant density [kg/m³]; it cancels from the incompressible Reynolds equation and
+        only scales the reported mass flow.
+    elastic : bool
+        False makes the surfaces rigid (no deformation): a limit for verification.
+    lubricated : bool
+        False removes the fluid (dry contact carried by the asperities alone).
+    """
+
+    radius_m: float
+    reduced_modulus_Pa: float
+    viscosity_Pa_s: float
+    roughness_rms_m: float = 0.0
+    asperity: AsperityParameters | None = None
+    density_kg_per_m3: float = 1000.0
+    elastic: bool = True
+    lubricated: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("radius_m", "reduced_modulus_Pa", "viscosity_Pa_s", "density_kg_per_m3"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be positive and finite, got {value}")
+        if not (math.isfinite(self.roughness_rms_m) and self.roughness_rms_m >= 0):
+            raise ValueError(f"roughness_rms_m must be >= 0, got {self.roughness_rms_m}")
+        if self.roughness_rms_m > 0 and self.asperity is None:
+            raise ValueError("a rough contact (roughness_rms_m > 0) needs asperity parameters")
+        if not self.lubricated and not self.rough:
+            raise ValueError("a dry contact (lubricated=False) needs roughness and asperities")
+
+    @property
+    def rough(self) -> bool:
+        """Whether asperity contact is modelled."""
+        return self.roughness_rms_m > 0 and self.asperity is not None
+
+    @property
+    def johnson_modulus_Pa(self) -> float:
+        """``E* = E'/2`` [Pa], the modulus of the Greenwood–Tripp formula."""
+        return 0.5 * self.reduced_modulus_Pa
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Spatial discretisation and Newton settings.
+
+    Attributes
+    ----------
+    nodes : int
+        Grid nodes ``N`` (uniform grid, both ends included).
+    domain_start, domain_end : float
+        Domain in units of the reference Hertz half-width ``a_H(t_ref)``. It must hold the
+        inlet for either direction of entrainment, which reverses during gait.
+    newton_tolerance : float
+        Relative size of the last Newton correction at convergence.
+    max_newton_iterations : int
+        Iterations of a steady solve (damped Newton).
+    cavitation_penalty : float
+        Penalty ``xi dX`` on negative pressure (Wu 1986), dimensionless. The negative
+        pressure left in the cavitated zone is ~ (Couette flux change per cell)/penalty,
+        about 1e-5 p_H for the default; much larger values only make Newton switch the
+        cavitated set less smoothly.
+    """
+
+    nodes: int = 401
+    domain_start: float = -4.0
+    domain_end: float = 4.0
+    newton_tolerance: float = 1e-9
+    max_newton_iterations: int = 80
+    cavitation_penalty: float = 1e2
+
+    def __post_init__(self) -> None:
+        if self.nodes < 11:
+            raise ValueError(f"nodes must be >= 11, got {self.nodes}")
+        if not self.domain_start < -1.0 < 1.0 < self.domain_end:
+            raise ValueError("the domain must contain the reference Hertz contact [-1, 1]")
+
+
+@dataclass(frozen=True)
+class TimeSettings:
+    """Time-integration settings of :func:`solve_transient`.
+
+    Attributes
+    ----------
+    min_steps : int
+        The largest step is ``duration / min_steps``.
+    relative_tolerance : float
+        Local error tolerance of the step-size control (relative to the film and pressure).
+    adaptive : bool
+        False uses constant steps of ``duration / min_steps`` with no error control (for
+        time-step convergence studies).
+    max_chord_iterations : int
+        Simplified-Newton iterations per attempt before the step is retried smaller.
+    newton_tolerance : float
+        Relative Newton error per step; far below the local time error it is combined with.
+    min_step_fraction : float
+        Smallest step as a fraction of the largest; below it the run stops.
+    reference_time_s : float or None
+        ``t_ref`` of the Hertz normalisation; default: the time of the largest load.
+    minimum_initial_entrainment_fraction : float
+        The initial state is the steady solution at the first time. A steady film needs
+        entrainment; when ``|u_m(t0)|`` is below this fraction of ``max |u_m|``, the initial
+        steady solve uses that fraction (same sign) and the squeeze term takes over at once.
+    """
+
+    min_steps: int = 500
+    relative_tolerance: float = 1e-2
+    adaptive: bool = True
+    max_chord_iterations: int = 12
+    newton_tolerance: float = 1e-7
+    min_step_fraction: float = 1e-6
+    reference_time_s: float | None = None
+    minimum_initial_entrainment_fraction: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.min_steps < 2:
+            raise ValueError("min_steps must be >= 2")
+        if not self.relative_tolerance > 0:
+            raise ValueError("relative_tolerance must be > 0")
+
+
+@dataclass(frozen=True)
+class Scales:
+    """Hertz reference values of the dimensionless variables (all SI)."""
+
+    load_per_length_N_per_m: float
+    half_width_m: float
+    pressure_Pa: float
+    film_m: float
+    velocity_m_per_s: float
+
+    @property
+    def time_s(self) -> float:
+        """``a / u_ref`` [s]."""
+        return self.half_width_m / self.velocity_m_per_s
+
+    @classmethod
+    def from_hertz(
+        cls, contact: LineContact, load_per_length_N_per_m: float, velocity_m_per_s: float
+    ) -> Scales:
+        """Scales of the Hertz contact under ``w`` with reference speed ``u_ref > 0``."""
+        h = hertz.hertz_line_contact(
+            load_per_length_N_per_m, contact.radius_m, contact.reduced_modulus_Pa
+        )
+        if not velocity_m_per_s > 0:
+            raise ValueError("the reference velocity must be > 0")
+        return cls(
+            load_per_length_N_per_m=h.load_per_length_N_per_m,
+            half_width_m=h.half_width_m,
+            pressure_Pa=h.max_pressure_Pa,
+            film_m=h.film_scale_m,
+            velocity_m_per_s=float(velocity_m_per_s),
+        )
+
+
+@dataclass
+class NewtonReport:
+    """What a Newton solve did (for diagnostics and the benchmark)."""
+
+    iterations: int = 0
+    factorisations: int = 0
+    converged: bool = False
+    last_correction: float = math.inf
+    message: str = ""
+
+
+class _Factorisation:
+    """Row-equilibrated LU factors of a Jacobian, reused while the chord iteration contracts.
+
+    The rows of the EHL Jacobian differ by many orders of magnitude (penalised cavitated
+    nodes, thick-film far field, the load row); scaling each row by its largest entry before
+    the partial-pivoting LU keeps the pivots meaningful.
+    """
+
+    def __init__(self) -> None:
+        self.lu: tuple[np.ndarray, np.ndarray] | None = None
+        self.row_scale: np.ndarray | None = None
+
+    def factorise(self, jac: np.ndarray) -> None:
+        self.row_scale = 1.0 / np.max(np.abs(jac), axis=1)
+        self.lu = lu_factor(jac * self.row_scale[:, None], check_finite=False, overwrite_a=True)
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        return lu_solve(self.lu, rhs * self.row_scale, check_finite=False)
+
+    def clear(self) -> None:
+        self.lu = None
+
+
+@dataclass(frozen=True)
+class _Conditions:
+    """Operating conditions of one nonlinear solve (dimensionless)."""
+
+    entrainment: float  # U = u_m / u_ref
+    load: float  # W = w / (p_H a)
+    rate_coefficient: float = 0.0  # a0 of BDF: dH/dT = a0 H + history
+    rate_history: np.ndarray | float = 0.0
+
+
+class LineContactDiscretisation:
+    """The discrete full-system EHL equations of one contact on one grid.
+
+    Built once per (contact, grid, scales); holds the influence matrix and evaluates residuals
+    and Jacobians. Not for direct use; see :func:`solve_steady` and :func:`solve_transient`.
+    """
+
+    def __init__(self, contact: LineContact, settings: SolverSettings, scales: Scales):
+        self.contact = contact
+        self.settings = settings
+        self.scales = scales
+        self.x = np.linspace(settings.domain_start, settings.domain_end, settings.nodes)
+        self.dx = float(self.x[1] - self.x[0])
+        self.n = settings.nodes
+        self.rigid_gap = 0.5 * self.x**2
+        self.kernel = (
+            line_contact_influence_matrix(self.n, self.dx)
+            if contact.elastic
+            else np.zeros((self.n, self.n))
+        )
+        self.load_weights = np.full(self.n, self.dx)
+        self.load_weights[[0, -1]] *= 0.5
+        r = contact.radius_m
+        self.eps = (
+            scales.half_width_m**3
+            * scales.pressure_Pa
+            / (12.0 * contact.viscosity_Pa_s * r**2 * scales.velocity_m_per_s)
+        )
+        if contact.rough:
+            self.sigma = contact.roughness_rms_m / scales.film_m
+            self.asperity_scale = (
+                contact.asperity.coefficient * contact.johnson_modulus_Pa / scales.pressure_Pa
+            )
+        else:
+            self.sigma = 0.0
+            self.asperity_scale = 0.0
+
+    # -- pieces of the state -------------------------------------------------------------
+    def film(self, unknowns: np.ndarray) -> np.ndarray:
+        """``H = H0 + X²/2 + K Q``."""
+        return unknowns[-1] + self.rigid_gap + self.kernel @ unknowns[:-1]
+
+    def asperity(self, film: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``P_a(H)`` and ``dP_a/dH``."""
+        if self.asperity_scale == 0.0:
+            zero = np.zeros_like(film)
+            return zero, zero
+        f, df = greenwood_tripp.f52_with_derivative(film / self.sigma)
+        return self.asperity_scale * f, self.asperity_scale * df / self.sigma
+
+    # -- equations -----------------------------------------------------------------------
+    def residual(self, unknowns: np.ndarray, cond: _Conditions) -> tuple[np.ndarray, dict]:
+        """Residual vector (N+1) and the intermediate fields used by the Jacobian."""
+        q = unknowns[:-1]
+        h = self.film(unknowns)
+        pa, dpa = self.asperity(h)
+        p = q - pa
+        r = np.empty(self.n + 1)
+        if self.contact.lubricated:
+            rate = cond.rate_coefficient * h + cond.rate_history
+            r[1:-2] = reynolds.cell_residual(
+                p,
+                h,
+                np.broadcast_to(rate, h.shape),
+                self.dx,
+                self.eps,
+                cond.entrainment,
+                self.settings.cavitation_penalty,
+            )
+            r[0], r[-2] = p[0], p[-1]
+        else:
+            r[:-1] = p
+        r[-1] = self.load_weights @ q - cond.load
+        return r, {"h": h, "p": p, "pa": pa, "dpa": dpa}
+
+    def jacobian(self, fields: dict, cond: _Conditions) -> np.ndarray:
+        """Exact dense Jacobian (N+1)×(N+1) at the state whose ``fields`` are given."""
+        n = self.n
+        jac = np.zeros((n + 1, n + 1))
+        dpa = fields["dpa"]
+        if self.contact.lubricated:
+            b = reynolds.cell_residual_bands(
+                fields["p"],
+                fields["h"],
+                self.dx,
+                self.eps,
+                cond.entrainment,
+                self.settings.cavitation_penalty,
+                cond.rate_coefficient,
+            )
+        else:
+            zeros = np.zeros(n)
+            b = reynolds.ReynoldsBands(
+                p={-1: zeros, 0: np.ones(n), 1: zeros}, h={o: zeros for o in (-2, -1, 0, 1, 2)}
+            )
+        # M = J_H - J_P diag(P_a'): banded (column j of J_P scaled by P_a'_j)
+        m = {o: band.copy() for o, band in b.h.items()}
+        for o, band in b.p.items():
+            shifted = np.zeros(n)
+            if o >= 0:
+                shifted[: n - o] = dpa[o:]
+            else:
+                shifted[-o:] = dpa[: n + o]
+            m[o] -= band * shifted
+        k = self.kernel
+        block = jac[:n, :n]
+        block[:] = m[0][:, None] * k
+        for o in (-2, -1, 1, 2):
+            if o > 0:
+                block[: n - o] += m[o][: n - o, None] * k[o:]
+            else:
+                block[-o:] += m[o][-o:, None] * k[: n + o]
+        idx = np.arange(n)
+        for o, band in b.p.items():
+            rows = idx[max(0, -o) : n - max(0, o)]
+            block[rows, rows + o] += band[rows]
+        jac[:n, n] = sum(m.values())  # row sums of M: dH/dH0 = 1
+        jac[n, :n] = self.load_weights
+        return jac
+
+    # -- helpers -------------------------------------------------------------------------
+    def correction_norm(self, correction: np.ndarray, unknowns: np.ndarray) -> float:
+        """Size of a Newton correction relative to the pressure level and the thinnest film."""
+        q_scale = max(float(np.max(np.abs(unknowns[:-1]))), 1e-12)
+        h_scale = max(float(np.min(self.film(unknowns))), 1e-12)
+        return max(float(np.max(np.abs(correction[:-1]))) / q_scale, abs(correction[-1]) / h_scale)
+
+    def hertz_guess(self, load: float, entrainment: float) -> np.ndarray:
+        """Initial state: Hertz pressure for load ``W`` and Moes' central film (or ~2 sigma)."""
+        half_width = math.sqrt(2.0 * load / math.pi)  # W = (pi/2) (a/a_ref)²
+        q = half_width * np.sqrt(np.clip(1.0 - (self.x / half_width) ** 2, 0.0, None))
+        q[[0, -1]] = 0.0
+        film = moes_central_film_dimensionless(load, abs(entrainment), self.eps)
+        if not self.contact.lubricated:
+            film = 0.0
+        film = max(film, 2.0 * self.sigma, 1e-6)
+        deformation = self.kernel @ q
+        return np.append(q, film - deformation[self.n // 2])
+
+
+def moes_central_film_dimensionless(load: float, entrainment: float, eps: float) -> float:
+    """Moes' isoviscous central film ``H_c`` in the solver's units (``h R / a_ref²``).
+
+    With ``a = a_ref``, ``p_H = E' a/(4R)`` and ``s = a/R``: Moes' ``W = load s²/4`` and
+    ``2U = entrainment s⁴ / (24 eps)``, so ``M = (load/4) sqrt(24 eps / entrainment)`` and
+    ``H = H_Moes sqrt(entrainment / (24 eps))``; ``s`` cancels.
+    """
+    if entrainment <= 0:
+        return 0.0
+    m = 0.25 * load * math.sqrt(24.0 * eps / entrainment)
+    h_ri, h_ei = 3.0 / m, 2.621 * m**-0.2
+    return (h_ri ** (7 / 3) + h_ei ** (7 / 3)) ** (3 / 7) * math.sqrt(entrainment / (24.0 * eps))
+
+
+# =========================================================================================
+# Results
+# =========================================================================================
+
+
+@dataclass(frozen=True)
+class ContactProfiles:
+    """Dimensional fields of one or more solved states (SI).
+
+    Profiles have shape ``(nodes,)`` for one state or ``(steps, nodes)`` for a run.
+
+    Attributes
+    ----------
+    x_m : numpy.ndarray
+        Node coordinates in the rolling direction [m]; ``x = 0`` under the undeformed
+        point of closest approach.
+    fluid_pressure_Pa, asperity_pressure_Pa, film_thickness_m, deformation_m : numpy.ndarray
+        ``p``, ``p_a``, ``h`` and the elastic deformation ``delta`` (log-kernel datum, see
+        :mod:`kneetribo.physics.elasticity`; only differences of ``delta`` are physical).
+    separation_m : numpy.ndarray
+        Rigid-body separation ``h0`` [m] (same datum as ``delta``).
+    """
+
+    x_m: np.ndarray
+    fluid_pressure_Pa: np.ndarray
+    asperity_pressure_Pa: np.ndarray
+    film_thickness_m: np.ndarray
+    deformation_m: np.ndarray
+    separation_m: np.ndarray
+
+    @property
+    def total_pressure_Pa(self) -> np.ndarray:
+        """``p + p_a`` [Pa]."""
+        return self.fluid_pressure_Pa + self.asperity_pressure_Pa
+
+
+def _profiles(disc: LineContactDiscretisation, states: np.ndarray) -> ContactProfiles:
+    states = np.atleast_2d(states)
+    q = states[:, :-1]
+    h0 = states[:, -1]
+    deformation = q @ disc.kernel.T
+    film = h0[:, None] + disc.rigid_gap[None, :] + deformation
+    pa, _ = disc.asperity(film)
+    sc = disc.scales
+    return ContactProfiles(
+        x_m=disc.x * sc.half_width_m,
+        fluid_pressure_Pa=(q - pa) * sc.pressure_Pa,
+        asperity_pressure_Pa=pa * sc.pressure_Pa,
+        film_thickness_m=film * sc.film_m,
+        deformation_m=deformation * sc.film_m,
+        separation_m=h0 * sc.film_m,
+    )
+
+
+@dataclass(frozen=True)
+class ContactSummary:
+    """Scalar results of one or more states (arrays over steps for a run; SI).
+
+    Attributes
+    ----------
+    max_total_pressure_Pa, max_fluid_pressure_Pa : numpy.ndarray
+        ``max(p + p_a)`` and ``max p`` [Pa].
+    central_film_m, min_film_m : numpy.ndarray
+        ``h`` at ``x = 0`` and the smallest ``h`` over the region carrying pressure [m]
+        (the film outside the loaded zone grows without bound and is not "minimum film").
+    lambda_central, lambda_min : numpy.ndarray
+        ``h_c / sigma`` and ``h_min / sigma`` [-] (NaN for smooth surfaces).
+    asperity_load_fraction : numpy.ndarray
+        ``integral p_a dx / integral (p + p_a) dx`` [-].
+    asperity_load_per_length_N_per_m : numpy.ndarray
+        ``integral p_a dx`` [N/m].
+    load_balance_residual : numpy.ndarray
+        ``|integral (p + p_a) dx - w| / w`` [-] (trapezoid rule on the output profiles).
+    inlet_mass_flow_kg_per_m_s, outlet_mass_flow_kg_per_m_s : numpy.ndarray
+        Mass flow per unit contact length in +x through the first and last face [kg/(m s)].
+    """
+
+    max_total_pressure_Pa: np.ndarray
+    max_fluid_pressure_Pa: np.ndarray
+    central_film_m: np.ndarray
+    min_film_m: np.ndarray
+    lambda_central: np.ndarray
+    lambda_min: np.ndarray
+    asperity_load_fraction: np.ndarray
+    asperity_load_per_length_N_per_m: np.ndarray
+    load_balance_residual: np.ndarray
+    inlet_mass_flow_kg_per_m_s: np.ndarray
+    outlet_mass_flow_kg_per_m_s: np.ndarray
+
+
+def _summary(
+    disc: LineContactDiscretisation,
+    prof: ContactProfiles,
+    load_per_length_N_per_m: np.ndarray,
+    entrainment_m_per_s: np.ndarray,
+) -> ContactSummary:
+    x = prof.x_m
+    total = np.atleast_2d(prof.total_pressure_Pa)
+    fluid = np.atleast_2d(prof.fluid_pressure_Pa)
+    asp = np.atleast_2d(prof.asperity_pressure_Pa)
+    film = np.atleast_2d(prof.film_thickness_m)
+    w_total = np.trapezoid(total, x, axis=1)
+    w_asp = np.trapezoid(asp, x, axis=1)
+    centre = int(np.argmin(np.abs(x)))
+    loaded = total > 1e-3 * np.max(total, axis=1, keepdims=True)
+    min_film = np.where(loaded, film, np.inf).min(axis=1)
+    sigma = disc.contact.roughness_rms_m if disc.contact.rough else math.nan
+    # mass flow in +x: rho (u_m h - h³/(12 eta) dp/dx), on the end faces
+    eta, rho = disc.contact.viscosity_Pa_s, disc.contact.density_kg_per_m3
+    dx = x[1] - x[0]
+
+    def flow(i0: int, i1: int) -> np.ndarray:
+        h_face = 0.5 * (film[:, i0] + film[:, i1])
+        h3_face = 0.5 * (film[:, i0] ** 3 + film[:, i1] ** 3)
+        dpdx = (fluid[:, i1] - fluid[:, i0]) / dx
+        return rho * (entrainment_m_per_s * h_face - h3_face / (12 * eta) * dpdx)
+
+    w = np.asarray(load_per_length_N_per_m, dtype=float)
+    return ContactSummary(
+        max_total_pressure_Pa=total.max(axis=1),
+        max_fluid_pressure_Pa=fluid.max(axis=1),
+        central_film_m=film[:, centre],
+        min_film_m=min_film,
+        lambda_central=film[:, centre] / sigma,
+        lambda_min=min_film / sigma,
+        asperity_load_fraction=w_asp / w_total,
+        asperity_load_per_length_N_per_m=w_asp,
+        load_balance_residual=np.abs(w_total - w) / w,
+        inlet_mass_flow_kg_per_m_s=flow(0, 1),
+        outlet_mass_flow_kg_per_m_s=flow(-2, -1),
+    )
+
+
+@dataclass(frozen=True)
+class SteadySolution:
+    """Result of :func:`solve_steady` (SI; scalars as 0-d values of ``summary``)."""
+
+    contact: LineContact
+    settings: SolverSettings
+    scales: Scales
+    load_per_length_N_per_m: float
+    entrainment_velocity_m_per_s: float
+    profiles: ContactProfiles
+    summary: ContactSummary
+    newton: NewtonReport
+    unknowns: np.ndarray = field(repr=False)
+
+
+@dataclass(frozen=True)
+class TransientSolution:
+    """Result of :func:`solve_transient`: every accepted time step (SI).
+
+    Attributes
+    ----------
+    time_s : numpy.ndarray
+        Times of the accepted steps, the initial state first [s].
+    load_per_length_N_per_m, entrainment_velocity_m_per_s, sliding_velocity_m_per_s
+        Inputs interpolated at ``time_s``.
+    profiles : ContactProfiles
+        Fields, shape ``(steps, nodes)``.
+    summary : ContactSummary
+        Per-step scalars, shape ``(steps,)``.
+    newton_iterations, factorisations : numpy.ndarray
+        Work per accepted step.
+    rejected_steps : int
+        Steps retried (failed Newton or too large an error estimate).
+    completed : bool
+        False when the run stopped early (see ``message``); all steps up to then are kept.
+    """
+
+    contact: LineContact
+    settings: SolverSettings
+    time_settings: TimeSettings
+    scales: Scales
+    time_s: np.ndarray
+    load_per_length_N_per_m: np.ndarray
+    entrainment_velocity_m_per_s: np.ndarray
+    sliding_velocity_m_per_s: np.ndarray
+    profiles: ContactProfiles
+    summary: ContactSummary
+    newton_iterations: np.ndarray
+    factorisations: np.ndarray
+    rejected_steps: int
+    completed: bool
+    message: str = ""
+
+
+# =========================================================================================
+# Newton iterations
+# =========================================================================================
+
+
+def _newton_damped(
+    disc: LineContactDiscretisation,
+    z0: np.ndarray,
+    cond: _Conditions,
+    max_iterations: int | None = None,
+) -> tuple[np.ndarray, NewtonReport]:
+    """Full Newton, damped so that no step thins the film anywhere by more than 75 %.
+
+    A merit-function line search stalls on the kinks of the cavitation penalty; limiting the
+    film change is what keeps the iterates physical (``H > 0``) from a Hertzian start, and
+    full steps are taken as soon as they are safe, which restores quadratic convergence.
+    """
+    report = NewtonReport()
+    tol = disc.settings.newton_tolerance
+    max_iterations = max_iterations or disc.settings.max_newton_iterations
+    z = z0.copy()
+    for it in range(1, max_iterations + 1):
+        r, fields = disc.residual(z, cond)
+        if not np.all(np.isfinite(r)):
+            report.message = "non-finite residual"
+            break
+        factors = _Factorisation()
+        try:
+            factors.factorise(disc.jacobian(fields, cond))
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            report.message = f"singular Jacobian: {exc}"
+            break
+        report.factorisations += 1
+        dz = factors.solve(r)
+        film = fields["h"]
+        film_change = -(disc.kernel @ dz[:-1]) - dz[-1]
+        with np.errstate(divide="ignore"):
+            limit = np.where(film_change < 0, -0.75 * film / film_change, np.inf)
+        step = min(1.0, float(np.min(limit)))
+        z = z - step * dz
+        report.iterations = it
+        report.last_correction = disc.correction_norm(dz, z)
+        if step == 1.0 and report.last_correction < tol:
+            report.converged = True
+            break
+    else:
+        report.message = f"no convergence in {max_iterations} iterations"
+    return z, report
+
+
+def _solve_steady_state(
+    disc: LineContactDiscretisation, z0: np.ndarray, cond: _Conditions
+) -> tuple[np.ndarray, NewtonReport]:
+    """Steady state: damped Newton, and pseudo-transient continuation where that fails.
+
+    From a Hertzian start Newton converges in ~10–30 iterations for most loads, but not
+    always (light loads on fine grids, where the pressure must leave the Hertz shape far
+    behind). The fallback marches the real transient equations with backward Euler at fixed
+    operating conditions and pseudo-time steps growing fourfold from ``1e-2`` (in units of
+    ``a/u_ref``) — the squeeze term regularises each step — until the steady equations
+    (infinite step) converge from the marched state (pseudo-transient continuation, Kelley &
+    Keyes 1998, *SIAM J. Numer. Anal.* 35, 508–523).
+    """
+    direct_iterations = min(25, disc.settings.max_newton_iterations)
+    z, report = _newton_damped(disc, z0, cond, direct_iterations)
+    if report.converged:
+        return z, report
+    total = NewtonReport(iterations=report.iterations, factorisations=report.factorisations)
+    z = z0.copy()
+    dtau = 1e-2
+    for _ in range(200):
+        steady = dtau > 1e8
+        if steady:
+            step_cond = cond
+        else:
+            h_old = disc.film(z)
+            step_cond = replace(cond, rate_coefficient=1.0 / dtau, rate_history=-h_old / dtau)
+        z_new, rep = _newton_damped(disc, z, step_cond, 12)
+        total.iterations += rep.iterations
+        total.factorisations += rep.factorisations
+        if not rep.converged:
+            dtau /= 16.0
+            if dtau < 1e-8:
+                total.message = f"pseudo-transient continuation stalled: {rep.message}"
+                return z, total
+            continue
+        if steady:
+            total.converged = True
+            total.last_correction = rep.last_correction
+            return z_new, total
+        z = z_new
+        dtau *= 4.0
+    total.message = "pseudo-transient continuation did not reach a steady state"
+    return z, total
+
+
+def _newton_chord(
+    disc: LineContactDiscretisation,
+    z0: np.ndarray,
+    cond: _Conditions,
+    factors: _Factorisation,
+    max_iterations: int,
+    tol: float,
+) -> tuple[np.ndarray, NewtonReport]:
+    """Simplified Newton reusing ``factors``; refactors when contraction is slow.
+
+    Stopping test of Hairer & Wanner (1996, eq. IV.8.10): with the contraction rate
+    ``theta_k = |dz_k| / |dz_{k-1}|`` the remaining error is about
+    ``theta/(1-theta) |dz_k|``. A correction from a stale Jacobian that grows
+    (``theta >= 1``) is discarded and the Jacobian refactored at the last good iterate; the
+    iteration budget bounds the rest, after which the caller shortens the step.
+    """
+    report = NewtonReport()
+    z = z0.copy()
+    previous = math.inf
+    age = 1_000  # iterations since the factorisation in `factors` was made
+    for it in range(1, max_iterations + 1):
+        r, fields = disc.residual(z, cond)
+        if not np.all(np.isfinite(r)):
+            report.message = "non-finite residual"
+            return z, report
+        if factors.lu is None:
+            try:
+                factors.factorise(disc.jacobian(fields, cond))
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                report.message = f"singular Jacobian: {exc}"
+                return z, report
+            report.factorisations += 1
+            age = 0
+        age += 1
+        dz = factors.solve(r)
+        film = fields["h"]
+        film_change = -(disc.kernel @ dz[:-1]) - dz[-1]
+        with np.errstate(divide="ignore"):
+            limit = np.where(film_change < 0, -0.75 * film / film_change, np.inf)
+        damping = min(1.0, float(np.min(limit)))
+        z_new = z - damping * dz
+        size = disc.correction_norm(dz, z_new)
+        report.iterations = it
+        report.last_correction = size
+        theta = size / previous if math.isfinite(previous) else math.nan
+        if math.isfinite(theta) and theta >= 1.0 and age > 1:
+            factors.clear()  # stale Jacobian: refactor at the last good iterate
+            continue
+        z = z_new
+        if damping < 1.0:  # a damped step says nothing about the contraction rate
+            previous = math.inf
+            continue
+        if (math.isfinite(theta) and theta / (1.0 - theta) * size < tol) or (
+            age == 1 and size < 0.1 * tol
+        ):
+            report.converged = True
+            return z, report
+        if math.isfinite(theta) and theta > 0.5 and age > 2:
+            factors.clear()
+        previous = size
+    report.message = f"no convergence in {max_iterations} simplified-Newton iterations"
+    return z, report
+
+
+# =========================================================================================
+# Public solvers
+# =========================================================================================
+
+
+def _discretise(
+    contact: LineContact,
+    settings: SolverSettings,
+    reference_load_N_per_m: float,
+    reference_velocity_m_per_s: float,
+) -> LineContactDiscretisation:
+    scales = Scales.from_hertz(contact, reference_load_N_per_m, reference_velocity_m_per_s)
+    return LineContactDiscretisation(contact, settings, scales)
+
+
+def solve_steady(
+    contact: LineContact,
+    load_per_length_N_per_m: float,
+    entrainment_velocity_m_per_s: float,
+    settings: SolverSettings | None = None,
+    initial_unknowns: np.ndarray | None = None,
+) -> SteadySolution:
+    """Steady mixed-EHL line contact under load ``w`` and entrainment ``u_m``.
+
+    Parameters
+    ----------
+    contact : LineContact
+    load_per_length_N_per_m : float
+        ``w = F/l`` [N/m] > 0.
+    entrainment_velocity_m_per_s : float
+        ``u_m = (u_1 + u_2)/2`` [m/s]; its sign sets the inlet side. Must be non-zero for a
+        lubricated contact (a steady film needs entrainment).
+    settings : SolverSettings, optional
+    initial_unknowns : numpy.ndarray, optional
+        Start from a previous solution's ``unknowns`` (same grid and scales).
+
+    Raises
+    ------
+    ConvergenceError
+        When Newton does not converge (the message names the residual).
+    """
+    settings = settings or SolverSettings()
+    if not (math.isfinite(load_per_length_N_per_m) and load_per_length_N_per_m > 0):
+        raise ValueError(f"load per length must be > 0, got {load_per_length_N_per_m} N/m")
+    u = float(entrainment_velocity_m_per_s)
+    if contact.lubricated and not (math.isfinite(u) and u != 0):
+        raise ValueError("a steady lubricated contact needs a non-zero entrainment velocity")
+    disc = _discretise(contact, settings, load_per_length_N_per_m, abs(u) or 1.0)
+    cond = _Conditions(entrainment=math.copysign(1.0, u) if u else 0.0, load=math.pi / 2)
+    z0 = initial_unknowns if initial_unknowns is not None else disc.hertz_guess(cond.load, 1.0)
+    z, report = _solve_steady_state(disc, z0, cond)
+    if not report.converged:
+        r, _ = disc.residual(z, cond)
+        raise ConvergenceError(
+            f"steady EHL solve did not converge: {report.message}; "
+            f"last correction {report.last_correction:.3g}, "
+            f"max residual {np.max(np.abs(r)):.3g}"
+        )
+    prof = _profiles(disc, z)
+    summ = _summary(disc, prof, np.array([load_per_length_N_per_m]), np.array([u]))
+    prof = ContactProfiles(
+        *(
+            np.asarray(getattr(prof, f))[0] if i else prof.x_m
+            for i, f in enumerate(ContactProfiles.__dataclass_fields__)
+        )
+    )
+    summ = ContactSummary(
+        *(np.asarray(getattr(summ, f))[0] for f in ContactSummary.__dataclass_fields__)
+    )
+    return SteadySolution(
+        contact, settings, disc.scales, float(load_per_length_N_per_m), u, prof, summ, report, z
+    )
+
+
+def _bdf_coefficients(dt: float, dt_previous: float | None) -> tuple[float, float, float]:
+    """``dH/dT ≈ a0 H_{n+1} + a1 H_n + a2 H_{n-1}`` (variable-step BDF2; BDF1 without history)."""
+    if dt_previous is None:
+        return 1.0 / dt, -1.0 / dt, 0.0
+    w = dt / dt_previous
+    return (1 + 2 * w) / ((1 + w) * dt), -(1 + w) / dt, w * w / ((1 + w) * dt)
+
+
+def _local_error_norm(
+    disc: LineContactDiscretisation, corrected: np.ndarray, predicted: np.ndarray
+) -> float:
+    """Relative RMS difference of pressure and film (loaded zone) between two states.
+
+    RMS rather than maximum norms: the cavitation boundary moves node by node, so the
+    pressure at single nodes next to it is not smooth in time, and a max-norm error estimate
+    there would force needlessly small steps without making the fields more accurate.
+    """
+    q = corrected[:-1]
+    loaded = q > 1e-3 * np.max(q)
+    h_c, h_p = disc.film(corrected)[loaded], disc.film(predicted)[loaded]
+    q_err = np.linalg.norm(q - predicted[:-1]) / np.linalg.norm(q)
+    h_err = np.linalg.norm(h_c - h_p) / np.linalg.norm(h_c)
+    return float(max(q_err, h_err))
+
+
+def _extrapolate(times: list[float], states: list[np.ndarray], t: float) -> np.ndarray:
+    """Lagrange extrapolation of the last (up to three) states to time ``t``."""
+    ts, zs = times[-3:], states[-3:]
+    out = np.zeros_like(zs[-1])
+    for i, (ti, zi) in enumerate(zip(ts, zs, strict=True)):
+        weight = 1.0
+        for j, tj in enumerate(ts):
+            if j != i:
+                weight *= (t - tj) / (ti - tj)
+        out += weight * zi
+    return out
+
+
+def solve_transient(
+    contact: LineContact,
+    time_s,
+    load_per_length_N_per_m,
+    entrainment_velocity_m_per_s,
+    sliding_velocity_m_per_s=None,
+    settings: SolverSettings | None = None,
+    time_settings: TimeSettings | None = None,
+    initial_separation_m: float | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> TransientSolution:
+    """Transient mixed-EHL line contact under time-varying load and entrainment.
+
+    The inputs are sampled at ``time_s`` and interpolated linearly between samples. The
+    entrainment may change sign and pass through zero (pure squeeze); the load must stay
+    positive.
+
+    Parameters
+    ----------
+    contact : LineContact
+    time_s : array_like
+        Strictly increasing sample times [s].
+    load_per_length_N_per_m : array_like
+        ``w(t) = F(t)/l`` [N/m], > 0.
+    entrainment_velocity_m_per_s : array_like
+        ``u_m(t)`` [m/s].
+    sliding_velocity_m_per_s : array_like, optional
+        ``du(t) = u_fem - u_tib`` [m/s], only carried to the results (friction energy).
+    settings, time_settings : optional
+    initial_separation_m : float, optional
+        Start from the rigid-body separation ``h0`` with zero pressure history instead of the
+        steady solution at the first time (used for squeeze-film problems).
+    progress : callable, optional
+        Called with the fraction of the time span done after each accepted step.
+
+    Returns
+    -------
+    TransientSolution
+        Every accepted step. If the run cannot continue (Newton fails even at the smallest
+        step) it raises :class:`ConvergenceError` whose ``partial`` attribute is the
+        ``TransientSolution`` of the steps already computed (``completed=False``).
+    """
+    settings = settings or SolverSettings()
+    ts = time_settings or TimeSettings()
+    t_in = np.asarray(time_s, dtype=float)
+    w_in = np.asarray(load_per_length_N_per_m, dtype=float)
+    u_in = np.asarray(entrainment_velocity_m_per_s, dtype=float)
+    du_in = (
+        np.zeros_like(t_in)
+        if sliding_velocity_m_per_s is None
+        else np.asarray(sliding_velocity_m_per_s, dtype=float)
+    )
+    if t_in.ndim != 1 or t_in.size < 2 or np.any(np.diff(t_in) <= 0):
+        raise ValueError("time_s must be a strictly increasing sequence of at least 2 samples")
+    for name, arr in (("load", w_in), ("entrainment", u_in), ("sliding", du_in)):
+        if arr.shape != t_in.shape or not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} samples must be finite and match time_s")
+    if np.any(w_in <= 0):
+        raise ValueError("the load must stay positive")
+
+    i_ref = (
+        int(np.argmax(w_in))
+        if ts.reference_time_s is None
+        else int(np.argmin(np.abs(t_in - ts.reference_time_s)))
+    )
+    u_max = float(np.max(np.abs(u_in)))
+    # t_ref often falls near a reversal of u_m: keep the time scale a/u_ref finite
+    u_ref = max(abs(float(u_in[i_ref])), 0.1 * u_max)
+    if u_ref == 0.0:  # no entrainment at all: time scale from the span
+        h_ref = hertz.hertz_line_contact(w_in[i_ref], contact.radius_m, contact.reduced_modulus_Pa)
+        u_ref = h_ref.half_width_m / (t_in[-1] - t_in[0])
+    disc = _discretise(contact, settings, float(w_in[i_ref]), u_ref)
+    sc = disc.scales
+    w_scale = sc.pressure_Pa * sc.half_width_m
+
+    def conditions_at(t: float) -> tuple[float, float]:
+        return (
+            float(np.interp(t, t_in, u_in)) / sc.velocity_m_per_s,
+            float(np.interp(t, t_in, w_in)) / w_scale,
+        )
+
+    t0, t_end = float(t_in[0]), float(t_in[-1])
+    span = t_end - t0
+    dt_max = span / ts.min_steps
+    dt_min = dt_max * ts.min_step_fraction
+
+    # -- initial state -------------------------------------------------------------------
+    u0, load0 = conditions_at(t0)
+    if initial_separation_m is not None:
+        z = np.zeros(disc.n + 1)
+        z[-1] = initial_separation_m / sc.film_m
+    else:
+        floor = ts.minimum_initial_entrainment_fraction * u_max / sc.velocity_m_per_s
+        u_start = u0 if abs(u0) >= floor else math.copysign(floor, u0 if u0 else 1.0)
+        cond0 = _Conditions(entrainment=u_start, load=load0)
+        z, rep0 = _solve_steady_state(disc, disc.hertz_guess(load0, abs(u_start)), cond0)
+        if not rep0.converged:
+            raise ConvergenceError(
+                f"initial steady state at t = {t0:.6g} s did not converge: {rep0.message}"
+            )
+
+    times, states = [t0], [z]
+    films = [disc.film(z)]
+    iterations, factorisations = [0], [0]
+    rejected = 0
+    factors = _Factorisation()
+    dt = dt_max if not ts.adaptive else 0.1 * dt_max
+    dt_previous: float | None = None
+    message = ""
+    completed = True
+
+    while times[-1] < t_end - 1e-12 * span:
+        t_n = times[-1]
+        dt = min(dt, dt_max, t_end - t_n)
+        if t_end - (t_n + dt) < 1e-9 * span:
+            dt = t_end - t_n
+        t_new = t_n + dt
+        step = dt / sc.time_s
+        step_previous = None if dt_previous is None else dt_previous / sc.time_s
+        a0, a1, a2 = _bdf_coefficients(step, step_previous)
+        history = a1 * films[-1] + (a2 * films[-2] if a2 else 0.0)
+        u_new, load_new = conditions_at(t_new)
+        cond = _Conditions(u_new, load_new, a0, history)
+        z_pred = _extrapolate(times, states, t_new) if len(states) >= 2 else states[-1]
+        if not np.min(disc.film(z_pred)) > 0:
+            z_pred = states[-1]
+        z_new, rep = _newton_chord(
+            disc, z_pred, cond, factors, ts.max_chord_iterations, ts.newton_tolerance
+        )
+        if not rep.converged:
+            factors.clear()
+            rejected += 1
+            if dt <= dt_min or not ts.adaptive:
+                r, _ = disc.residual(z_new, cond)
+                message = (
+                    f"transient EHL solve stopped at t = {t_new:.6g} s (step {dt:.3g} s): "
+                    f"{rep.message}; last correction {rep.last_correction:.3g}, "
+                    f"max Reynolds residual {np.max(np.abs(r[:-1])):.3g}, "
+                    f"load-balance residual {abs(r[-1]):.3g}"
+                )
+                completed = False
+                break
+            dt = max(0.25 * dt, dt_min)
+            continue
+        error_ratio = 0.0
+        if ts.adaptive and len(states) >= 3:
+            z_quad = _extrapolate(times, states, t_new)
+            error = _local_error_norm(disc, z_new, z_quad)
+            # Milne's device for BDF2 with a quadratic predictor: LTE ≈ 2/11 (z - z_pred)
+            error_ratio = (2.0 / 11.0) * error / ts.relative_tolerance
+            if error_ratio > 1.0 and dt > dt_min:
+                rejected += 1
+                dt = max(dt * max(0.2, 0.9 * error_ratio ** (-1.0 / 3.0)), dt_min)
+                continue
+        times.append(t_new)
+        states.append(z_new)
+        films.append(disc.film(z_new))
+        iterations.append(rep.iterations)
+        factorisations.append(rep.factorisations)
+        dt_previous = dt
+        if ts.adaptive:
+            growth = 2.0 if error_ratio == 0 else min(2.0, 0.9 * error_ratio ** (-1.0 / 3.0))
+            dt = dt * max(0.5, growth)
+        if progress is not None:
+            progress((t_new - t0) / span)
+
+    t_arr = np.asarray(times)
+    w_arr = np.interp(t_arr, t_in, w_in)
+    u_arr = np.interp(t_arr, t_in, u_in)
+    du_arr = np.interp(t_arr, t_in, du_in)
+    prof = _profiles(disc, np.vstack(states))
+    solution = TransientSolution(
+        contact=contact,
+        settings=settings,
+        time_settings=ts,
+        scales=sc,
+        time_s=t_arr,
+        load_per_length_N_per_m=w_arr,
+        entrainment_velocity_m_per_s=u_arr,
+        sliding_velocity_m_per_s=du_arr,
+        profiles=prof,
+        summary=_summary(disc, prof, w_arr, u_arr),
+        newton_iterations=np.asarray(iterations),
+        factorisations=np.asarray(factorisations),
+        rejected_steps=rejected,
+        completed=completed,
+        message=message,
+    )
+    if not completed:
+        raise ConvergenceError(message, partial=solution)
+    return solution
+
+
+__all__ = [
+    "ContactProfiles",
+    "ContactSummary",
+    "LineContact",
+    "NewtonReport",
+    "Scales",
+    "SolverSettings",
+    "SteadySolution",
+    "TimeSettings",
+    "TransientSolution",
+    "solve_steady",
+    "solve_transient",
+]

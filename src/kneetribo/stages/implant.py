@@ -1,0 +1,611 @@
+"""Stage 2 — implant contact: geometry of the TKR and per-compartment surface velocities.
+
+:class:`ImplantGeometry` carries the measured (or hand-entered) implant geometry into stage 3;
+:func:`compute_contact_velocities` turns a knee kinematics table into the per-compartment
+velocities that stage 3 needs, and :func:`write_velocities_csv` / :func:`plot_velocities`
+write them. Outputs are written atomically (a temporary file in the target folder, then
+:func:`os.replace`), so an interrupted run never leaves a half-written file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kneetribo import __version__
+from kneetribo.errors import InputError
+from kneetribo.io.kinematics import KneeKinematics, read_knee_kinematics
+from kneetribo.io.stl import read_stl
+from kneetribo.physics.contact_kinematics import (
+    DEFAULT_CUTOFF_HZ,
+    KneeContactKinematics,
+    contact_kinematics,
+    knee_pose,
+)
+from kneetribo.physics.implant_surfaces import SIDES, ImplantMeasurement, measure_implant
+
+_FORMAT = "kneetribo.ImplantGeometry"
+_FORMAT_VERSION = 1
+
+_LENGTH_FIELDS = (
+    "femur_radius_medial_m",
+    "femur_radius_lateral_m",
+    "tibia_radius_medial_m",
+    "tibia_radius_lateral_m",
+    "contact_length_medial_m",
+    "contact_length_lateral_m",
+    "condyle_spacing_m",
+)
+_RESIDUAL_FIELDS = (
+    "femur_fit_rms_medial_m",
+    "femur_fit_rms_lateral_m",
+    "tibia_fit_rms_medial_m",
+    "tibia_fit_rms_lateral_m",
+)
+_CENTRE_FIELDS = (
+    "femur_centre_medial_m",
+    "femur_centre_lateral_m",
+    "tibia_centre_medial_m",
+    "tibia_centre_lateral_m",
+)
+
+#: Largest length accepted in a geometry [m]; larger values are almost surely millimetres.
+_MAX_LENGTH_M = 0.5
+
+
+def _new_file_mode() -> int:
+    """Permissions of a newly created file under the current umask."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
+    """Write a file atomically: ``write(tmp)`` into the target folder, then rename.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        Final file.
+    write : callable
+        Called with the temporary file's path; must create that file.
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise InputError(f"{path}: the output folder {folder} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=folder)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        write(tmp_path)
+        # mkstemp creates the file private (0600); give it the mode a plain open() would
+        os.chmod(tmp_path, _new_file_mode())
+        os.replace(tmp_path, path)
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        raise
+    return path
+
+
+@dataclass(frozen=True)
+class ImplantGeometry:
+    """Geometry of a TKR's two compartments, in SI units.
+
+    The tibial dish of each compartment is **concave** (conforming): its sagittal radius is
+    stored as a positive number, larger than the femoral radius, and the equivalent radius of
+    the line contact is ``R = R_f R_t / (R_t − R_f)`` (:meth:`equivalent_radius_m`). Signed
+    radii (negative = concave), as :func:`kneetribo.physics.hertz.equivalent_radius` takes
+    them, are given by :meth:`tibia_radius_signed_m`.
+
+    Attributes
+    ----------
+    femur_radius_medial_m, femur_radius_lateral_m : float
+        Sagittal radius of each femoral condyle [m].
+    tibia_radius_medial_m, tibia_radius_lateral_m : float
+        Sagittal radius of each tibial dish (concave, positive) [m].
+    contact_length_medial_m, contact_length_lateral_m : float
+        Medial–lateral length of each line contact [m].
+    condyle_spacing_m : float
+        ML distance between the compartments' contact centres [m].
+    side : {"right", "left"}
+    femur_fit_rms_medial_m, femur_fit_rms_lateral_m, tibia_fit_rms_medial_m,
+    tibia_fit_rms_lateral_m : float or None
+        RMS residuals of the circle fits [m] (None when not measured).
+    femur_centre_medial_m, femur_centre_lateral_m : tuple of 3 float or None
+        Condyle circle centres in the femoral component's frame, knee axes (x anterior,
+        y superior, z lateral) [m]; used with kinematics given in the implant frames.
+    tibia_centre_medial_m, tibia_centre_lateral_m : tuple of 3 float or None
+        Dish circle centres in the insert's frame, knee axes [m].
+    provenance : str
+        Where the values come from.
+    source_files : tuple of str
+        Files measured.
+    """
+
+    femur_radius_medial_m: float
+    femur_radius_lateral_m: float
+    tibia_radius_medial_m: float
+    tibia_radius_lateral_m: float
+    contact_length_medial_m: float
+    contact_length_lateral_m: float
+    condyle_spacing_m: float
+    side: str = "right"
+    femur_fit_rms_medial_m: float | None = None
+    femur_fit_rms_lateral_m: float | None = None
+    tibia_fit_rms_medial_m: float | None = None
+    tibia_fit_rms_lateral_m: float | None = None
+    femur_centre_medial_m: tuple[float, float, float] | None = None
+    femur_centre_lateral_m: tuple[float, float, float] | None = None
+    tibia_centre_medial_m: tuple[float, float, float] | None = None
+    tibia_centre_lateral_m: tuple[float, float, float] | None = None
+    provenance: str = ""
+    source_files: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        for name in _LENGTH_FIELDS:
+            value = _as_float(getattr(self, name), name)
+            if not (math.isfinite(value) and value > 0):
+                raise InputError(f"{name} must be a positive length in metres, not {value}")
+            if value > _MAX_LENGTH_M:
+                raise InputError(
+                    f"{name} = {value} m is implausibly large for a knee implant "
+                    "(millimetres given as metres?)"
+                )
+            object.__setattr__(self, name, value)
+        for name in _RESIDUAL_FIELDS:
+            value = getattr(self, name)
+            if value is not None:
+                value = _as_float(value, name)
+                if not (math.isfinite(value) and value >= 0):
+                    raise InputError(f"{name} must be a non-negative length, not {value}")
+                object.__setattr__(self, name, value)
+        for name in _CENTRE_FIELDS:
+            value = getattr(self, name)
+            if value is not None:
+                try:
+                    centre = tuple(float(v) for v in value)
+                except (TypeError, ValueError):
+                    raise InputError(f"{name} must be three numbers (x, y, z) in metres") from None
+                if len(centre) != 3 or not all(math.isfinite(v) for v in centre):
+                    raise InputError(f"{name} must be three finite numbers (x, y, z) in metres")
+                object.__setattr__(self, name, centre)
+        if self.side not in SIDES:
+            raise InputError(f"side must be 'right' or 'left', not {self.side!r}")
+        if not isinstance(self.provenance, str):
+            raise InputError("provenance must be a string")
+        if isinstance(self.source_files, str) or not all(
+            isinstance(s, str) for s in self.source_files
+        ):
+            raise InputError("source_files must be a list of file names")
+        object.__setattr__(self, "source_files", tuple(self.source_files))
+        for compartment in ("medial", "lateral"):
+            rf = getattr(self, f"femur_radius_{compartment}_m")
+            rt = getattr(self, f"tibia_radius_{compartment}_m")
+            if not rt > rf:
+                raise InputError(
+                    f"the {compartment} tibial radius ({rt} m) must exceed the femoral radius "
+                    f"({rf} m): the dish is concave and conforming"
+                )
+
+    # ---------------------------------------------------------------- derived quantities
+
+    def femur_radius_m(self, compartment: str) -> float:
+        """Femoral sagittal radius of ``"medial"`` or ``"lateral"`` [m]."""
+        return getattr(self, f"femur_radius_{_compartment(compartment)}_m")
+
+    def tibia_radius_m(self, compartment: str) -> float:
+        """Tibial dish radius (positive, concave) [m]."""
+        return getattr(self, f"tibia_radius_{_compartment(compartment)}_m")
+
+    def tibia_radius_signed_m(self, compartment: str) -> float:
+        """Tibial dish radius with the sign convention negative = concave [m]."""
+        return -self.tibia_radius_m(compartment)
+
+    def contact_length_m(self, compartment: str) -> float:
+        """ML contact length [m]."""
+        return getattr(self, f"contact_length_{_compartment(compartment)}_m")
+
+    def equivalent_radius_m(self, compartment: str) -> float:
+        """Equivalent radius of the conforming line contact, ``R_f R_t/(R_t − R_f)`` [m]."""
+        rf, rt = self.femur_radius_m(compartment), self.tibia_radius_m(compartment)
+        return rf * rt / (rt - rf)
+
+    # ---------------------------------------------------------------- constructors
+
+    @classmethod
+    def paper_marian2023(cls, condyle_spacing_m: float = 0.04) -> ImplantGeometry:
+        """The values the reference paper gives for the DM implant.
+
+        Rothammer, Wolf, Winkler, Schulte-Hubbert, Bartz, Wartzack, Miehling, Marian (2023),
+        *Biomech. Model. Mechanobiol.*: ``R_f = 38 mm``, ``R_t = 58 mm`` (both compartments),
+        ``l = 28.3 mm`` medial and ``27.3 mm`` lateral. The paper gives no compartment
+        spacing; the default 40 mm is the one OpenCap uses after Lerner et al. (2015)
+        (the DM STLs measure ≈ 44 mm, see :func:`kneetribo.physics.implant_surfaces`).
+        """
+        return cls(
+            femur_radius_medial_m=0.038,
+            femur_radius_lateral_m=0.038,
+            tibia_radius_medial_m=0.058,
+            tibia_radius_lateral_m=0.058,
+            contact_length_medial_m=0.0283,
+            contact_length_lateral_m=0.0273,
+            condyle_spacing_m=condyle_spacing_m,
+            side="right",
+            provenance=(
+                "Rothammer et al. 2023 (Biomech Model Mechanobiol), DM implant; condyle "
+                "spacing not in the paper"
+            ),
+        )
+
+    @classmethod
+    def from_measurement(
+        cls, measurement: ImplantMeasurement, source_files: tuple[str, ...] = ()
+    ) -> ImplantGeometry:
+        """Geometry from :func:`kneetribo.physics.implant_surfaces.measure_implant`."""
+        med, lat = measurement.medial, measurement.lateral
+        unit = measurement.length_unit + (" inferred" if measurement.length_unit_inferred else "")
+        return cls(
+            femur_radius_medial_m=med.femur.radius_m,
+            femur_radius_lateral_m=lat.femur.radius_m,
+            tibia_radius_medial_m=med.tibia.radius_m,
+            tibia_radius_lateral_m=lat.tibia.radius_m,
+            contact_length_medial_m=med.contact_length_m,
+            contact_length_lateral_m=lat.contact_length_m,
+            condyle_spacing_m=measurement.condyle_spacing_m,
+            side=measurement.side,
+            femur_fit_rms_medial_m=med.femur.rms_residual_m,
+            femur_fit_rms_lateral_m=lat.femur.rms_residual_m,
+            tibia_fit_rms_medial_m=med.tibia.rms_residual_m,
+            tibia_fit_rms_lateral_m=lat.tibia.rms_residual_m,
+            femur_centre_medial_m=med.femur.centre_m,
+            femur_centre_lateral_m=lat.femur.centre_m,
+            tibia_centre_medial_m=med.tibia.centre_m,
+            tibia_centre_lateral_m=lat.tibia.centre_m,
+            provenance=(
+                f"measured from STL by kneetribo {__version__} (implant_surfaces.measure_implant,"
+                f" gap tolerance {measurement.gap_tolerance_m * 1e3:g} mm, input unit {unit})"
+            ),
+            source_files=tuple(source_files),
+        )
+
+    @classmethod
+    def from_stl(
+        cls, femoral: str | Path, tibial: str | Path, *, side: str = "right", **options: Any
+    ) -> ImplantGeometry:
+        """Measure the geometry from the articulating-surface STLs.
+
+        ``options`` go to :func:`kneetribo.physics.implant_surfaces.measure_implant`.
+        """
+        measurement = measure_stl(femoral, tibial, side=side, **options)
+        return cls.from_measurement(measurement, (Path(femoral).name, Path(tibial).name))
+
+    # ---------------------------------------------------------------- JSON
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dictionary (JSON-ready), with a format tag."""
+        data = {"format": _FORMAT, "format_version": _FORMAT_VERSION}
+        for key, value in asdict(self).items():
+            data[key] = list(value) if isinstance(value, tuple) else value
+        return data
+
+    def to_json(self, path: str | Path) -> Path:
+        """Write the geometry as JSON (atomically)."""
+        text = json.dumps(self.to_dict(), indent=2) + "\n"
+        return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+    @classmethod
+    def from_dict(cls, data: Any, where: str = "geometry") -> ImplantGeometry:
+        """Geometry from a dictionary as written by :meth:`to_dict`.
+
+        Raises
+        ------
+        InputError
+            Naming ``where`` and the field: not an object, wrong format tag, missing or
+            unknown field, or an invalid value.
+        """
+        if not isinstance(data, dict):
+            raise InputError(f"{where}: expected a JSON object")
+        data = dict(data)
+        tag = data.pop("format", _FORMAT)
+        version = data.pop("format_version", _FORMAT_VERSION)
+        if tag != _FORMAT:
+            raise InputError(f"{where}: field 'format' is {tag!r}, expected {_FORMAT!r}")
+        if version != _FORMAT_VERSION:
+            raise InputError(f"{where}: unsupported format_version {version!r}")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise InputError(f"{where}: unknown field {unknown[0]!r}")
+        missing = [name for name in _LENGTH_FIELDS if name not in data]
+        if missing:
+            raise InputError(f"{where}: missing field {missing[0]!r}")
+        if "source_files" in data and isinstance(data["source_files"], list):
+            data["source_files"] = tuple(data["source_files"])
+        try:
+            return cls(**data)
+        except InputError as exc:
+            raise InputError(f"{where}: {exc}") from None
+
+    @classmethod
+    def from_json(cls, path: str | Path) -> ImplantGeometry:
+        """Read a geometry written by :meth:`to_json`.
+
+        Raises
+        ------
+        InputError
+            Naming the file: unreadable, not JSON, or an invalid/missing/unknown field.
+        """
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as exc:
+            raise InputError(f"{path}: cannot be read ({exc.strerror or exc})") from exc
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InputError(
+                f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})"
+            ) from None
+        return cls.from_dict(data, where=str(path))
+
+
+def _as_float(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise InputError(f"{name} must be a number, not {value!r}")
+    return float(value)
+
+
+def _compartment(name: str) -> str:
+    if name not in ("medial", "lateral"):
+        raise InputError(f"compartment must be 'medial' or 'lateral', not {name!r}")
+    return name
+
+
+def measure_stl(
+    femoral: str | Path, tibial: str | Path, *, side: str = "right", **options: Any
+) -> ImplantMeasurement:
+    """Read the two articulating-surface STLs and measure them.
+
+    The ``*_contact.stl`` surfaces are open by nature, so no closure is required.
+    ``options`` go to :func:`kneetribo.physics.implant_surfaces.measure_implant`.
+    """
+    femur = read_stl(femoral)
+    tibia = read_stl(tibial)
+    try:
+        return measure_implant(
+            femur.vertices, femur.faces, tibia.vertices, tibia.faces, side=side, **options
+        )
+    except InputError as exc:
+        raise InputError(f"{Path(femoral).name} on {Path(tibial).name}: {exc}") from None
+
+
+def measurement_summary(measurement: ImplantMeasurement) -> dict[str, Any]:
+    """JSON-ready summary of a measurement (the keys of ``kneetribo implant measure``)."""
+    out: dict[str, Any] = {}
+    for c in (measurement.medial, measurement.lateral):
+        n = c.compartment
+        out[f"R_femur_{n}_m"] = c.femur.radius_m
+        out[f"R_tibia_{n}_m"] = c.tibia.radius_m
+        out[f"contact_length_{n}_m"] = c.contact_length_m
+    out["condyle_spacing_m"] = measurement.condyle_spacing_m
+    for c in (measurement.medial, measurement.lateral):
+        n = c.compartment
+        out[f"R_femur_{n}_rms_residual_m"] = c.femur.rms_residual_m
+        out[f"R_tibia_{n}_rms_residual_m"] = c.tibia.rms_residual_m
+        out[f"R_femur_{n}_slice_spread_m"] = c.femur.spread_m
+        out[f"R_tibia_{n}_slice_spread_m"] = c.tibia.spread_m
+    details: dict[str, Any] = {
+        "side": measurement.side,
+        "input_length_unit": measurement.length_unit,
+        "input_length_unit_inferred": measurement.length_unit_inferred,
+        "file_axes_to_knee_frame": [list(r) for r in measurement.to_knee_frame],
+        "knee_frame": "x anterior, y superior, z lateral",
+        "gap_tolerance_m": measurement.gap_tolerance_m,
+    }
+    for c in (measurement.medial, measurement.lateral):
+        details[c.compartment] = {
+            "femur_arc_deg": list(c.femur.arc_deg),
+            "tibia_arc_deg": list(c.tibia.arc_deg),
+            "femur_slice_radii_m": list(c.femur.slice_radii_m),
+            "tibia_slice_radii_m": list(c.tibia.slice_radii_m),
+            "femur_centre_m": list(c.femur.centre_m),
+            "tibia_centre_m": list(c.tibia.centre_m),
+            "contact_interval_ml_m": list(c.contact_interval_m),
+            "contact_length_by_gap_m": [list(p) for p in c.contact_length_by_gap_m],
+            "femur_condyle_width_at_contact_m": c.femur_condyle_width_m,
+            "femur_condyle_max_width_m": c.femur_condyle_max_width_m,
+            "femur_condyle_max_width_ap_m": c.femur_condyle_max_width_ap_m,
+            "femur_lowest_point_m": list(c.femur_lowest_point_m),
+            "tibia_lowest_point_m": list(c.tibia_lowest_point_m),
+            "femur_radius_by_flexion": [
+                {"flexion_deg": a, "radius_m": r, "rms_residual_m": e}
+                for a, r, e in c.femur_radius_profile
+            ],
+        }
+    out["details"] = details
+    return out
+
+
+# -------------------------------------------------------------------------------------------
+# velocities
+
+
+def compute_contact_velocities(
+    kinematics: KneeKinematics,
+    geometry: ImplantGeometry,
+    *,
+    cutoff_hz: float | None = DEFAULT_CUTOFF_HZ,
+) -> KneeContactKinematics:
+    """Per-compartment contact points and surface velocities from a kinematics table.
+
+    When the kinematics are given in the implant STL frames (the DM fluoroscopy) and the
+    geometry carries the STL-measured condyle and dish centres, those centres are used (and
+    the condyle-to-dish gap is computed as a check); otherwise the condyle centres lie on
+    the femoral frame's ML axis at ``∓d/2``.
+    """
+    if kinematics.side != geometry.side:
+        raise InputError(
+            f"{kinematics.source}: {kinematics.side} knee kinematics with a {geometry.side} "
+            "knee implant geometry"
+        )
+    pose = knee_pose(
+        kinematics.time_s,
+        kinematics.rotation_axes,
+        kinematics.angles_rad,
+        kinematics.translation_m,
+        femur_in_tibia=kinematics.femur_in_tibia,
+        to_knee_frame=kinematics.to_knee_frame,
+        cutoff_hz=cutoff_hz,
+        periodic=kinematics.periodic,
+    )
+    radii = (geometry.femur_radius_medial_m, geometry.femur_radius_lateral_m)
+    femur_centres = tibia_centres = tibia_radii = None
+    if kinematics.implant_frames and geometry.femur_centre_medial_m is not None:
+        femur_centres = (geometry.femur_centre_medial_m, geometry.femur_centre_lateral_m)
+        if geometry.tibia_centre_medial_m is not None:
+            tibia_centres = (geometry.tibia_centre_medial_m, geometry.tibia_centre_lateral_m)
+            tibia_radii = (geometry.tibia_radius_medial_m, geometry.tibia_radius_lateral_m)
+    return contact_kinematics(
+        pose,
+        femur_radius_m=radii,
+        condyle_spacing_m=geometry.condyle_spacing_m,
+        femur_centres_m=femur_centres,
+        tibia_radius_m=tibia_radii,
+        tibia_centres_m=tibia_centres,
+    )
+
+
+def velocity_columns(result: KneeContactKinematics) -> dict[str, np.ndarray]:
+    """Columns of the velocities CSV, in order (stage-3 inputs first)."""
+    cols: dict[str, np.ndarray] = {"time_s": result.time_s}
+    for c in (result.medial, result.lateral):
+        cols[f"u_fem_{c.compartment}_m_per_s"] = c.u_fem_m_per_s
+        cols[f"u_tib_{c.compartment}_m_per_s"] = c.u_tib_m_per_s
+    for c in (result.medial, result.lateral):
+        n = c.compartment
+        cols[f"entrainment_{n}_m_per_s"] = c.entrainment_m_per_s
+        cols[f"sliding_{n}_m_per_s"] = c.sliding_m_per_s
+        cols[f"slide_roll_ratio_{n}"] = c.slide_roll_ratio
+        cols[f"contact_ap_{n}_m"] = c.contact_ap_m
+        cols[f"contact_si_{n}_m"] = c.contact_si_m
+        cols[f"contact_ml_{n}_m"] = c.contact_ml_m
+        if c.gap_m is not None:
+            cols[f"gap_{n}_m"] = c.gap_m
+    return cols
+
+
+def write_velocities_csv(result: KneeContactKinematics, path: str | Path) -> Path:
+    """Write the per-compartment velocities as CSV (atomically).
+
+    Columns: ``time_s``, ``u_fem_medial_m_per_s``, ``u_tib_medial_m_per_s``,
+    ``u_fem_lateral_m_per_s``, ``u_tib_lateral_m_per_s``, then entrainment, sliding,
+    slide/roll ratio, contact-point coordinates (tibia knee frame: x anterior, y superior,
+    z lateral) and, when known, the condyle-to-dish gap of each compartment. Velocities are
+    positive anterior, relative to the moving contact point.
+    """
+    cols = velocity_columns(result)
+    data = np.column_stack(list(cols.values()))
+
+    def write(tmp: Path) -> None:
+        np.savetxt(tmp, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
+
+    return atomic_write(path, write)
+
+
+def plot_velocities(
+    result: KneeContactKinematics, path: str | Path, *, title: str | None = None
+) -> Path:
+    """Figure of both compartments' surface velocities over the cycle (PNG, atomically)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = result.time_s
+    span = t[-1] - t[0]
+    x = (t - t[0]) / span * 100.0 if span > 0 else t
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    try:
+        for ax, c in zip(axes, (result.medial, result.lateral), strict=True):
+            ax.plot(x, c.u_fem_m_per_s * 1e3, label="$u_{fem}$")
+            ax.plot(x, c.u_tib_m_per_s * 1e3, label="$u_{tib}$")
+            ax.plot(x, c.entrainment_m_per_s * 1e3, "--", label="$u_m$")
+            ax.plot(x, c.sliding_m_per_s * 1e3, ":", label=r"$\Delta u$")
+            ax.axhline(0.0, color="0.6", lw=0.6)
+            ax.set_ylabel(f"{c.compartment} [mm/s]")
+            ax.grid(alpha=0.3)
+        axes[0].legend(ncol=4, fontsize=8, loc="upper left")
+        axes[-1].set_xlabel("gait cycle [%]" if span > 0 else "time [s]")
+        cutoff = "no filter" if result.cutoff_hz is None else f"low-pass {result.cutoff_hz:g} Hz"
+        axes[0].set_title(
+            (title + "\n" if title else "")
+            + f"surface velocities relative to the contact point (+ anterior; {cutoff})",
+            fontsize=9,
+        )
+        fig.tight_layout()
+        atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=120))
+    finally:
+        plt.close(fig)
+    return Path(path)
+
+
+def velocity_summary(result: KneeContactKinematics) -> dict[str, Any]:
+    """Peak values per compartment (largest magnitude, signed, and when)."""
+    out: dict[str, Any] = {}
+    t = result.time_s
+    for c in (result.medial, result.lateral):
+        for key, values in (
+            ("u_fem_m_per_s", c.u_fem_m_per_s),
+            ("u_tib_m_per_s", c.u_tib_m_per_s),
+            ("entrainment_m_per_s", c.entrainment_m_per_s),
+            ("sliding_m_per_s", c.sliding_m_per_s),
+        ):
+            i = int(np.argmax(np.abs(values)))
+            out[f"peak_{key.replace('_m_per_s', '')}_{c.compartment}_m_per_s"] = float(values[i])
+            out[f"peak_{key.replace('_m_per_s', '')}_{c.compartment}_time_s"] = float(t[i])
+        out[f"contact_ap_range_{c.compartment}_m"] = [
+            float(c.contact_ap_m.min()),
+            float(c.contact_ap_m.max()),
+        ]
+    return out
+
+
+def run_velocities(
+    kinematics_path: str | Path,
+    geometry_path: str | Path,
+    out_csv: str | Path,
+    *,
+    cycle_duration_s: float | None = None,
+    cutoff_hz: float | None = DEFAULT_CUTOFF_HZ,
+    figure_path: str | Path | None = None,
+    flexion_sign: float = 1.0,
+) -> tuple[KneeContactKinematics, Path, Path]:
+    """Read kinematics and geometry, compute, write the CSV and the figure.
+
+    Returns
+    -------
+    result, csv_path, figure_path
+    """
+    geometry = ImplantGeometry.from_json(geometry_path)
+    kinematics = read_knee_kinematics(
+        kinematics_path, cycle_duration_s=cycle_duration_s, flexion_sign=flexion_sign
+    )
+    result = compute_contact_velocities(kinematics, geometry, cutoff_hz=cutoff_hz)
+    out_csv = Path(out_csv)
+    figure = Path(figure_path) if figure_path is not None else out_csv.with_suffix(".png")
+    # check both targets before writing either
+    for target in (out_csv, figure):
+        if not target.parent.is_dir():
+            raise InputError(f"{target}: the output folder {target.parent} does not exist")
+    write_velocities_csv(result, out_csv)
+    plot_velocities(result, figure, title=Path(kinematics_path).name)
+    return result, out_csv, figure

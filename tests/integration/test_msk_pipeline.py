@@ -1,0 +1,134 @@
+"""End-to-end stage 1 on one gait cycle of DM og1 (OpenSim 4.6), and its bad-input errors."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from kneetribo.cli.main import cli
+from kneetribo.errors import InputError
+
+pytest.importorskip("opensim")
+
+
+@pytest.fixture(scope="module")
+def og1(shared_data):
+    motion = shared_data / "grand-challenge-dm" / "motion"
+    return {
+        "trc": motion / "DM_ngait_og1_new.trc",
+        "grf": motion / "DM_ngait_og1_grf.sto",
+        "xml": motion / "DM_ngait_og1_external_loads.xml",
+    }
+
+
+@pytest.mark.slow
+def test_dm_og1_one_cycle_end_to_end_and_cache(og1, tmp_path, monkeypatch):
+    import xarray as xr
+
+    from kneetribo.msk.pipeline import MskSettings, run_msk
+
+    kwargs = dict(
+        mass_kg=70.0,
+        out_dir=tmp_path / "out",
+        external_loads_file=og1["xml"],
+        grf_file=og1["grf"],
+        settings=MskSettings(side="right", max_cycles=1),
+        progress=lambda _: None,
+    )
+    start = time.perf_counter()
+    first = run_msk(og1["trc"], **kwargs)
+    first_s = time.perf_counter() - start
+
+    # One right cycle on the plates: heel strike on FP1 at 2.406 s to the next, ~1.15 s later.
+    assert len(first.cycles_s) == 1
+    a, b = first.cycles_s[0]
+    assert a == pytest.approx(2.406, abs=0.005) and 1.0 < b - a < 1.3
+    # In-vivo DM (instrumented TKR) walks with 2.3–3 BW; static-optimisation models
+    # overestimate the first peak (no co-contraction limits, no ligaments): 2–5 BW is the
+    # physically meaningful band; below 2 BW the muscles would not balance the knee moment.
+    assert 2.0 < first.peak_force_bw_first_half[0] < 5.0
+    assert 1.5 < first.peak_force_bw_second_half[0] < 4.5
+    assert first.so_failed_times_s == []
+    # Marker errors: RMS ~1 cm with cluster markers re-placed on a mid-stance frame.
+    assert first.marker_rms_m["mean"] < 0.015 and first.marker_max_m["max"] < 0.08
+    # Residuals reported; with the 6-Hz filtered plates they stay below 0.15 BW.
+    assert 0 < first.residual_force_n["mean"] < first.residual_force_n["max"]
+    assert first.residual_force_n["max_bw"] < 0.15
+    assert 0 < first.residual_moment_nm["mean"] < first.residual_moment_nm["max"] < 80
+
+    dataset = xr.open_dataset(first.outputs["cycle1"][0])
+    assert dataset["knee_force_total_bw"].size == 101
+    assert dataset["knee_force_y"].attrs["units"] == "N"
+    # Knee flexion (rad) runs from ~0 at heel strike to ~60° in swing.
+    knee = dataset["knee_angle_r"].values
+    assert knee.max() == pytest.approx(np.deg2rad(60), abs=np.deg2rad(15))
+    # The tibia is compressed: F_y on the tibia points down (negative) in stance.
+    assert dataset["knee_force_y"].values[10:40].max() < 0
+    dataset.close()
+    summary = json.loads((tmp_path / "out" / "DM_ngait_og1_new_right_summary.json").read_text())
+    assert summary["peak_force_bw"] == first.peak_force_bw
+
+    start = time.perf_counter()
+    second = run_msk(og1["trc"], **kwargs)
+    second_s = time.perf_counter() - start
+    assert all(second.cache_hits.values())
+    assert second.peak_force_bw == first.peak_force_bw
+    assert second_s < 0.3 * first_s
+
+
+def test_bad_inputs_are_input_errors(og1, tmp_path, shared_data):
+    from kneetribo.io.sto import read_sto, write_sto
+    from kneetribo.msk.pipeline import run_msk
+
+    with pytest.raises(InputError, match="positive"):
+        run_msk(og1["trc"], mass_kg=0.0, out_dir=tmp_path, external_loads_file=og1["xml"])
+    # A GRF file that stops before the cycle ends.
+    grf = read_sto(og1["grf"])
+    keep = grf.time_s < 3.0
+    short = write_sto(tmp_path / "short.sto", grf.time_s[keep], grf.data[keep], grf.labels)
+    with pytest.raises(InputError, match="do not cover"):
+        run_msk(
+            og1["trc"],
+            mass_kg=70.0,
+            out_dir=tmp_path,
+            grf_file=short,
+            external_loads_file=og1["xml"],
+            progress=lambda _: None,
+        )
+    # A trial shorter than one cycle.
+    lines = og1["trc"].read_text().splitlines()
+    header, rows = lines[:6], lines[6:]
+    rows = rows[150:250]  # 0.83 s
+    header[2] = header[2].replace("381", "100", 1).rsplit("\t", 1)[0] + "\t100"
+    clip = tmp_path / "clip.trc"
+    clip.write_text("\n".join(header + rows) + "\n")
+    with pytest.raises(InputError, match="no complete right gait cycle|none of the right"):
+        run_msk(
+            clip,
+            mass_kg=70.0,
+            out_dir=tmp_path,
+            external_loads_file=og1["xml"],
+            progress=lambda _: None,
+        )
+
+
+def test_cli_bad_mass_exit_code_2(og1, tmp_path):
+    result = CliRunner().invoke(
+        cli,
+        [
+            "msk",
+            str(og1["trc"]),
+            "--external-loads",
+            str(og1["xml"]),
+            "--mass",
+            "0",
+            "--out",
+            str(tmp_path),
+        ],
+    )
+    assert result.exit_code == 2
+    assert "mass must be a positive" in result.output
