@@ -6,8 +6,8 @@ measurement of any subject: the musculoskeletal stages compute real cycles from 
 
 Shape of the cycle (``phase`` = fraction of the gait cycle, heel strike at 0):
 
-- **load**: the characteristic two-peak stance curve — peaks of ``peak_load_N`` at 15 % and
-  0.85 × that at 50 %, a mid-stance valley of ≈ 0.45 × peak at 30 %, toe-off near 62 %, and
+- **load**: the characteristic two-peak stance curve — a peak of ``peak_load_N`` at ≈ 16 %,
+  a second of ≈ 0.86 × that at ≈ 50 %, a mid-stance valley of ≈ 0.45 × peak, toe-off near 62 %, and
   a low swing-phase load of ``swing_load_N`` with small bumps (hamstring activity) at 70 %
   and 90 %. Defaults give a medial compartment like the paper's heaviest subject
   (≈ 2.2 kN medial peak).
@@ -92,11 +92,12 @@ def gait_like_cycle(
     """
     phase = np.linspace(0.0, 1.0, samples)
     stance = 1.0 / (1.0 + np.exp((phase - 0.62) / 0.012))  # smooth toe-off
-    stance_load = peak_load_N * (
+    shape = (
         0.97 * _bump(phase, 0.15, 0.05)
         + 0.83 * _bump(phase, 0.50, 0.055)
         + 0.42 * _bump(phase, 0.32, 0.09)
     )
+    stance_load = (peak_load_N - swing_load_N) * shape / shape.max()
     swing_bumps = swing_load_N * (0.8 * _bump(phase, 0.70, 0.03) + 1.2 * _bump(phase, 0.90, 0.03))
     load = swing_load_N + stance * stance_load + swing_bumps
 

@@ -373,6 +373,7 @@ def add_reserve_actuators(
     *,
     residual_optimal_force: float,
     reserve_optimal_force: float,
+    driver_optimal_force: float | None = None,
 ) -> dict[str, float]:
     """Add CoordinateActuators to the coordinates that nothing else actuates.
 
@@ -380,6 +381,13 @@ def add_reserve_actuators(
     moments of the dynamic inconsistency between kinematics and ground reactions), the free
     joint coordinates of the legs ``reserve_optimal_force`` (small, so that muscles do the
     work). Locked, constrained (``_beta``) and already actuated coordinates are skipped.
+
+    Coordinates that no muscle crosses (Rajagopal 2016: lumbar, shoulders, elbows, forearms,
+    wrists) get ``driver_optimal_force`` instead: their actuator is the only thing that can
+    move them, so its strength does not change the muscle solution, but with a 1-N·m reserve
+    a 20-N·m lumbar moment costs 20⁵ ≈ 3·10⁶ in the exponent-5 objective — a badly scaled
+    problem on which Ipopt stops without converging (knee-healthy failed this way).
+    ``None`` treats them as leg reserves.
 
     Returns
     -------
@@ -396,6 +404,8 @@ def add_reserve_actuators(
             actuated.add(osim.CoordinateActuator.safeDownCast(force).get_coordinate())
     # Decide first, add afterwards: adding a force invalidates the system (and the state).
     added = {}
+    muscles = model.getMuscles()
+    model.realizePosition(state)
     for i in range(model.getCoordinateSet().getSize()):
         coordinate = model.getCoordinateSet().get(i)
         name = coordinate.getName()
@@ -403,7 +413,15 @@ def add_reserve_actuators(
             continue
         if coordinate.isConstrained(state):
             continue
-        strength = residual_optimal_force if name.startswith("pelvis") else reserve_optimal_force
+        if name.startswith("pelvis"):
+            strength = residual_optimal_force
+        elif driver_optimal_force is not None and not any(
+            abs(muscles.get(m).computeMomentArm(state, coordinate)) > 1e-5
+            for m in range(muscles.getSize())
+        ):
+            strength = driver_optimal_force
+        else:
+            strength = reserve_optimal_force
         added[name] = strength
     for name, strength in added.items():
         actuator = osim.CoordinateActuator(name)

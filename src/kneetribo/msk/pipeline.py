@@ -71,6 +71,10 @@ class MskSettings:
         Optimal force of the joint reserve actuators of the legs [N·m]; small so that with
         the exponent-5 cost a reserve torque of 5 N·m costs as much as 3000 fully active
         muscles.
+    driver_optimal_force_nm : float or None
+        Optimal force of the actuators of the coordinates no muscle crosses (Rajagopal:
+        lumbar and arms) [N·m]; large, because they alone drive those coordinates and a weak
+        one only makes the optimisation badly scaled (None: as weak as the leg reserves).
     lowpass_hz : float
         Zero-lag low-pass cut-off of the coordinates in ID/SO/JR [Hz] (6 Hz, Winter 2009).
     grf_lowpass_hz : float or None
@@ -93,6 +97,7 @@ class MskSettings:
     so_max_iterations: int = 2000
     residual_optimal_force_n: float = 100.0
     reserve_optimal_force_nm: float = 1.0
+    driver_optimal_force_nm: float | None = 100.0
     lowpass_hz: float = 6.0
     grf_lowpass_hz: float | None = 6.0
     force_threshold_n: float = 20.0
@@ -351,12 +356,14 @@ RAJAGOPAL_ALIASES = {
     "LPSI": ("L.PSIS", "L_Psis", "LPSIS", "L_PSIS"),
     "RLFC": ("R.Knee.Lat", "R.Knee", "R_Knee_Lateral", "RKNE", "R.Knee.Lateral"),
     "LLFC": ("L.Knee.Lat", "L.Knee", "L_Knee_Lateral", "LKNE", "L.Knee.Lateral"),
-    "RMFC": ("R.Knee.Med", "R.Melb", "R_Knee_Medial", "RKNM"),
-    "LMFC": ("L.Knee.Med", "L.Melb", "L_Knee_Medial", "LKNM"),
+    # knee-healthy labels the medial knee "Mkn" and the medial ankle "Man"; its "Melb" is
+    # the medial *elbow* (≈ 11 cm from "Elbow" in static1), not a femoral condyle.
+    "RMFC": ("R.Knee.Med", "R.Mkn", "R_Knee_Medial", "RKNM"),
+    "LMFC": ("L.Knee.Med", "L.Mkn", "L_Knee_Medial", "LKNM"),
     "RLMAL": ("R.Ankle.Lat", "R.Ankle", "R_Ankle_Lateral", "RANK"),
     "LLMAL": ("L.Ankle.Lat", "L.Ankle", "L_Ankle_Lateral", "LANK"),
-    "RMMAL": ("R.Ankle.Med", "R.Mankle", "RankleMedial", "RMED"),
-    "LMMAL": ("L.Ankle.Med", "L.Mankle", "L_Ankle_Medial", "LMED"),
+    "RMMAL": ("R.Ankle.Med", "R.Man", "R.Mankle", "RankleMedial", "RMED"),
+    "LMMAL": ("L.Ankle.Med", "L.Man", "L.Mankle", "L_Ankle_Medial", "LMED"),
     "RCAL": ("R.Heel", "R_Heel", "RHEE"),
     "LCAL": ("L.Heel", "L_Heel", "LHEE"),
     "RTOE": ("R.Toe.Tip", "R_Toe", "RTOE", "R.Toe"),
@@ -367,16 +374,19 @@ RAJAGOPAL_ALIASES = {
     "LACR": ("L.Acromium", "L.Shoulder", "L_Shoulder", "LSHO"),
     "RLEL": ("R.Elbow", "R_Elbow", "RELB"),
     "LLEL": ("L.Elbow", "L_Elbow", "LELB"),
+    "RMEL": ("R.Melb", "R.Elbow.Med", "RMELB"),
+    "LMEL": ("L.Melb", "L.Elbow.Med", "LMELB"),
 }
 
 #: Body of a cluster / technical marker from keywords in its label (checked in order).
 _BODY_KEYWORDS = (
-    (("thigh", "th1", "th2", "th3", "th4", "knee", "gtr", "melb", "femur"), "femur"),
-    (("shank", "sh1", "sh2", "sh3", "sh4", "tib", "ankle", "mal", "fib"), "tibia"),
+    # "forearm" before "arm", "melb" (medial elbow) with the humerus, not the femur.
+    (("forearm", "wrist", "radius", "ulna"), "radius"),
+    (("thigh", "th1", "th2", "th3", "th4", "knee", "mkn", "gtr", "femur"), "femur"),
+    (("shank", "sh1", "sh2", "sh3", "sh4", "tib", "ankle", "mal", "man", "fib"), "tibia"),
     (("heel", "midfoot", "toe", "mt5", "mt1", "foot", "cal"), "calcn"),
     (("asis", "psis", "sacr", "s2", "pelvis", "iliac"), "pelvis"),
-    (("bicep", "elbow", "humer", "arm"), "humerus"),
-    (("forearm", "wrist", "radius", "ulna"), "radius"),
+    (("bicep", "elbow", "melb", "humer", "arm"), "humerus"),
     (
         (
             "shoulder",
@@ -887,6 +897,7 @@ def run_msk(
             folder / "model_reserves.osim",
             residual_optimal_force=settings.residual_optimal_force_n,
             reserve_optimal_force=settings.reserve_optimal_force_nm,
+            driver_optimal_force=settings.driver_optimal_force_nm,
         )
         _, _, failed = ot.static_optimization(
             folder,
@@ -908,6 +919,7 @@ def run_msk(
         "iter": settings.so_max_iterations,
         "residual": settings.residual_optimal_force_n,
         "reserve": settings.reserve_optimal_force_nm,
+        "driver": settings.driver_optimal_force_nm,
     }
     step = cache.run("so", so_key, so)
     record("so", step)

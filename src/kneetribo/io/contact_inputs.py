@@ -1,0 +1,94 @@
+"""Reader of the tribo-contact stage's input table (one compartment, CSV).
+
+Columns (header row required, any order, extra columns ignored):
+``time_s, load_N, u_fem_m_per_s, u_tib_m_per_s`` — time [s], compartment contact force [N],
+femoral and tibial surface velocities relative to the contact point [m/s].
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from kneetribo.errors import InputError
+from kneetribo.examples import CompartmentCycle
+
+REQUIRED_COLUMNS = ("time_s", "load_N", "u_fem_m_per_s", "u_tib_m_per_s")
+
+
+def read_compartment_cycle(path: str | Path) -> CompartmentCycle:
+    """Read and validate a compartment input CSV.
+
+    Raises
+    ------
+    InputError
+        Naming the file and, where it applies, the row (1-based, header = row 1) and column:
+        unreadable file, missing column, non-numeric or NaN value, time not strictly
+        increasing, load not positive, fewer than two rows.
+    """
+    path = Path(path)
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as handle:
+            reader = csv.reader(handle)
+            rows = [row for row in reader if row and any(cell.strip() for cell in row)]
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read the file ({exc})") from None
+    if not rows:
+        raise InputError(
+            f"{path}: the file is empty; expected a header {', '.join(REQUIRED_COLUMNS)}"
+        )
+    header = [cell.strip() for cell in rows[0]]
+    missing = [name for name in REQUIRED_COLUMNS if name not in header]
+    if missing:
+        raise InputError(
+            f"{path}: missing column(s) {', '.join(missing)}; the header has {', '.join(header)}"
+        )
+    index = {name: header.index(name) for name in REQUIRED_COLUMNS}
+    values = {name: [] for name in REQUIRED_COLUMNS}
+    for row_number, row in enumerate(rows[1:], start=2):
+        for name, column in index.items():
+            if column >= len(row):
+                raise InputError(f"{path}, row {row_number}: no value in column {name}")
+            text = row[column].strip()
+            try:
+                value = float(text)
+            except ValueError:
+                raise InputError(
+                    f"{path}, row {row_number}, column {name}: {text!r} is not a number"
+                ) from None
+            if not math.isfinite(value):
+                raise InputError(f"{path}, row {row_number}, column {name}: value is {text}")
+            values[name].append(value)
+    if len(values["time_s"]) < 2:
+        raise InputError(f"{path}: needs at least two data rows, found {len(values['time_s'])}")
+    time = np.asarray(values["time_s"])
+    load = np.asarray(values["load_N"])
+    steps = np.diff(time)
+    if np.any(steps <= 0):
+        bad = int(np.argmax(steps <= 0)) + 3  # row of the second sample of the bad pair
+        raise InputError(
+            f"{path}, row {bad}, column time_s: time must increase strictly "
+            f"({time[bad - 3]:g} s then {time[bad - 2]:g} s)"
+        )
+    if np.any(load <= 0):
+        bad = int(np.argmax(load <= 0)) + 2
+        raise InputError(
+            f"{path}, row {bad}, column load_N: the load must be positive, got {load[bad - 2]:g} N"
+        )
+    return CompartmentCycle(
+        time_s=time,
+        load_N=load,
+        u_fem_m_per_s=np.asarray(values["u_fem_m_per_s"]),
+        u_tib_m_per_s=np.asarray(values["u_tib_m_per_s"]),
+    )
+
+
+def write_compartment_cycle(path: str | Path, cycle: CompartmentCycle) -> None:
+    """Write a compartment input CSV (the format :func:`read_compartment_cycle` reads)."""
+    data = np.column_stack([cycle.time_s, cycle.load_N, cycle.u_fem_m_per_s, cycle.u_tib_m_per_s])
+    np.savetxt(
+        path, data, delimiter=",", header=",".join(REQUIRED_COLUMNS), comments="", fmt="%.10g"
+    )

@@ -1,0 +1,55 @@
+"""Figures of tribo-contact runs (matplotlib, imported only when a figure is drawn)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+
+def plot_transient(result, path: str | Path, title: str | None = None) -> Path:
+    """Max total pressure, film parameter and inputs over time; written atomically as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sol = result.solution
+    t = sol.time_s
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True, constrained_layout=True)
+    axes[0].plot(t, sol.summary.max_total_pressure_Pa / 1e6, color="C3")
+    axes[0].set_ylabel("max total pressure [MPa]")
+    if sol.contact.rough:
+        axes[1].plot(t, sol.summary.lambda_central, label="λ central")
+        axes[1].plot(t, sol.summary.lambda_min, label="λ min", linestyle="--")
+        axes[1].set_ylabel("film parameter λ [-]")
+    else:
+        axes[1].plot(t, sol.summary.central_film_m * 1e6, label="h central")
+        axes[1].plot(t, sol.summary.min_film_m * 1e6, label="h min", linestyle="--")
+        axes[1].set_ylabel("film thickness [µm]")
+    axes[1].legend(loc="best")
+    axes[2].plot(t, sol.load_per_length_N_per_m * result.contact_length_m, color="k")
+    axes[2].set_ylabel("load [N]")
+    speed = axes[2].twinx()
+    speed.plot(t, sol.entrainment_velocity_m_per_s * 1e3, color="C0", linewidth=0.8)
+    speed.axhline(0.0, color="C0", linewidth=0.5, linestyle=":")
+    speed.set_ylabel("entrainment u_m [mm/s]", color="C0")
+    axes[2].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    if not sol.completed:
+        axes[0].set_title(f"incomplete run: stopped at t = {t[-1]:.4g} s", color="C3")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=120)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path

@@ -1,0 +1,136 @@
+"""Stage 3 — the tribo-contact stage: one compartment's transient mixed-EHL run.
+
+:class:`TriboContactStage` holds the physical parameters (materials, radii, lubricant,
+roughness, asperity set; defaults from :data:`kneetribo.parameters.MARIAN2023`) and the solver
+settings, builds the :class:`~kneetribo.solvers.ehl_line.LineContact` and runs a
+:class:`~kneetribo.examples.CompartmentCycle` through
+:func:`~kneetribo.solvers.ehl_line.solve_transient`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from kneetribo.examples import CompartmentCycle
+from kneetribo.parameters import DEFAULT_ASPERITY_SET, MARIAN2023, asperity_set
+from kneetribo.physics import friction, hertz, materials
+from kneetribo.solvers.ehl_line import (
+    LineContact,
+    SolverSettings,
+    TimeSettings,
+    TransientSolution,
+    solve_transient,
+)
+
+
+@dataclass(frozen=True)
+class TriboContactStage:
+    """Parameters and settings of the tribo-contact stage (SI units).
+
+    ``radius_m`` and ``reduced_modulus_Pa``, when given, override the values derived from
+    the radii and the materials. ``roughness_rms_m = 0`` means smooth surfaces.
+    """
+
+    femur_radius_m: float = MARIAN2023["femur_radius_m"]
+    tibia_radius_m: float = MARIAN2023["tibia_radius_m"]
+    femur_youngs_modulus_Pa: float = MARIAN2023["femur_youngs_modulus_Pa"]
+    femur_poisson_ratio: float = MARIAN2023["femur_poisson_ratio"]
+    tibia_youngs_modulus_Pa: float = MARIAN2023["tibia_youngs_modulus_Pa"]
+    tibia_poisson_ratio: float = MARIAN2023["tibia_poisson_ratio"]
+    viscosity_Pa_s: float = MARIAN2023["viscosity_Pa_s"]
+    density_kg_per_m3: float = MARIAN2023["density_kg_per_m3"]
+    roughness_rms_m: float = MARIAN2023["roughness_rms_m"]
+    asperity_set_name: str = DEFAULT_ASPERITY_SET
+    solid_friction_coefficient: float = MARIAN2023["solid_friction_coefficient"]
+    radius_m: float | None = None
+    reduced_modulus_Pa: float | None = None
+    solver: SolverSettings = field(default_factory=SolverSettings)
+    time: TimeSettings = field(default_factory=TimeSettings)
+
+    def equivalent_radius_m(self) -> float:
+        """``R`` [m]: the override, or ``R_f R_t/(R_t + R_f)`` with the signed tibial radius."""
+        if self.radius_m is not None:
+            return self.radius_m
+        return hertz.equivalent_radius(self.femur_radius_m, self.tibia_radius_m)
+
+    def effective_reduced_modulus_Pa(self) -> float:
+        """``E'`` [Pa]: the override, or the pair's reduced modulus."""
+        if self.reduced_modulus_Pa is not None:
+            return self.reduced_modulus_Pa
+        return materials.reduced_modulus(
+            self.femur_youngs_modulus_Pa,
+            self.femur_poisson_ratio,
+            self.tibia_youngs_modulus_Pa,
+            self.tibia_poisson_ratio,
+        )
+
+    def contact(self) -> LineContact:
+        """The line contact these parameters describe (``ValueError`` on bad values)."""
+        rough = self.roughness_rms_m > 0
+        return LineContact(
+            radius_m=self.equivalent_radius_m(),
+            reduced_modulus_Pa=self.effective_reduced_modulus_Pa(),
+            viscosity_Pa_s=self.viscosity_Pa_s,
+            roughness_rms_m=self.roughness_rms_m,
+            asperity=asperity_set(self.asperity_set_name) if rough else None,
+            density_kg_per_m3=self.density_kg_per_m3,
+        )
+
+    def run(
+        self,
+        cycle: CompartmentCycle,
+        contact_length_m: float,
+        progress: Callable[[float], None] | None = None,
+    ) -> TriboContactResult:
+        """Run one compartment's cycle; see :func:`solve_transient` for failures."""
+        if not contact_length_m > 0:
+            raise ValueError(f"contact length must be > 0, got {contact_length_m} m")
+        solution = solve_transient(
+            self.contact(),
+            cycle.time_s,
+            cycle.load_N / contact_length_m,
+            cycle.entrainment_velocity_m_per_s,
+            cycle.sliding_velocity_m_per_s,
+            settings=self.solver,
+            time_settings=self.time,
+            progress=progress,
+        )
+        return TriboContactResult.from_solution(self, solution, contact_length_m)
+
+
+@dataclass(frozen=True)
+class TriboContactResult:
+    """A compartment's transient solution with its cycle-integrated friction metrics.
+
+    Attributes
+    ----------
+    solid_friction_impulse_N_s : float
+        The paper's eq. 10, ``integral mu p_a l dx dt`` [N s] (normalise within a study).
+    solid_friction_energy_J : float
+        ``integral mu p_a |du| l dx dt`` [J].
+    """
+
+    stage: TriboContactStage
+    solution: TransientSolution
+    contact_length_m: float
+    solid_friction_impulse_N_s: float
+    solid_friction_energy_J: float
+
+    @classmethod
+    def from_solution(
+        cls, stage: TriboContactStage, solution: TransientSolution, contact_length_m: float
+    ) -> TriboContactResult:
+        load = solution.summary.asperity_load_per_length_N_per_m
+        mu = stage.solid_friction_coefficient
+        return cls(
+            stage=stage,
+            solution=solution,
+            contact_length_m=contact_length_m,
+            solid_friction_impulse_N_s=friction.solid_friction_impulse_N_s(
+                solution.time_s, load, contact_length_m, mu
+            ),
+            solid_friction_energy_J=friction.solid_friction_energy_J(
+                solution.time_s, load, solution.sliding_velocity_m_per_s, contact_length_m, mu
+            ),
+        )
