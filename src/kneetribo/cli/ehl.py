@@ -55,7 +55,7 @@ def ehl() -> None:
     show_default=True,
     help="Greenwood-Tripp parameter set (engineering-typical, calibrated-marian2023)",
 )
-@click.option("--nodes", type=int, default=401, show_default=True, help="grid nodes")
+@click.option("--nodes", type=int, default=201, show_default=True, help="grid nodes")
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
 def steady(
     radius_m,
@@ -216,7 +216,7 @@ def steady(
     show_default=True,
     help="solid (asperity) friction coefficient mu [-]",
 )
-@click.option("--nodes", type=int, default=401, show_default=True, help="grid nodes")
+@click.option("--nodes", type=int, default=201, show_default=True, help="grid nodes")
 @click.option(
     "--min-steps",
     type=int,

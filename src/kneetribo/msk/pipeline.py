@@ -135,6 +135,11 @@ class MskResult:
     cache_hits: dict
     outputs: dict = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    #: Peaks of the axial compressive force −F_y (tibia frame) [BW], first / second peak.
+    peak_axial_bw_first_half: list[float] = field(default_factory=list)
+    peak_axial_bw_second_half: list[float] = field(default_factory=list)
+    #: Largest leg reserve torque (any coordinate) over the cycles [N·m].
+    reserve_max_nm: float = 0.0
 
 
 def _progress(message: str) -> None:
@@ -1020,6 +1025,8 @@ def _write_outputs(
     out_dir.mkdir(parents=True, exist_ok=True)
     percent = gc.percent_cycle(101)
     peaks, peaks1, peaks2 = [], [], []
+    axial1, axial2, reserve_max = [], [], 0.0
+    axial = -force[:, 1]
     residual_f_all, residual_m_all, rms_all, max_all = [], [], [], []
     cycle_totals = []
     outputs = {}
@@ -1145,6 +1152,12 @@ def _write_outputs(
         # The two peaks of stance: loading response (0–35 %) and push-off (35–65 %).
         peaks1.append(float(np.max(total_bw[phase <= 0.35])))
         peaks2.append(float(np.max(total_bw[(phase > 0.35) & (phase <= 0.65)])))
+        axial_bw = axial[in_cycle] / bw
+        axial1.append(float(np.max(axial_bw[phase <= 0.35])))
+        axial2.append(float(np.max(axial_bw[(phase > 0.35) & (phase <= 0.65)])))
+        in_so = (so_forces.time_s >= a - 1e-9) & (so_forces.time_s <= b + 1e-9)
+        for label in reserve_labels:
+            reserve_max = max(reserve_max, float(np.max(np.abs(so_forces.column(label)[in_so]))))
         ids = (id_table.time_s >= a - 1e-9) & (id_table.time_s <= b + 1e-9)
         residual_f_all.append(
             np.linalg.norm(
@@ -1182,6 +1195,9 @@ def _write_outputs(
         step_seconds={},
         cache_hits={},
         outputs=outputs,
+        peak_axial_bw_first_half=axial1,
+        peak_axial_bw_second_half=axial2,
+        reserve_max_nm=reserve_max,
     )
 
 

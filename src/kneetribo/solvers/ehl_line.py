@@ -131,10 +131,10 @@ class SolverSettings:
         cavitated set less smoothly.
     """
 
-    nodes: int = 401
+    nodes: int = 201
     domain_start: float = -4.0
     domain_end: float = 4.0
-    newton_tolerance: float = 1e-9
+    newton_tolerance: float = 1e-7
     max_newton_iterations: int = 80
     cavitation_penalty: float = 1e2
 

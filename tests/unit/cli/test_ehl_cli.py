@@ -1,0 +1,113 @@
+"""``kneetribo ehl steady|transient`` through click's test runner."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+from click.testing import CliRunner
+
+from kneetribo.cli.main import cli
+from kneetribo.physics.hertz import hertz_line_contact
+
+STEADY = [
+    "ehl", "steady", "--radius", "0.1102", "--load-per-length", "71e3",
+    "--reduced-modulus", "1.669e9", "--viscosity", "0.1", "--entrainment-velocity", "0.05",
+]  # fmt: skip
+STEADY_KEYS = {
+    "h_central_m", "h_min_m", "p_max_Pa", "hertz_p_max_Pa", "hertz_half_width_m",
+    "asperity_load_fraction", "lambda_central", "lambda_min", "load_balance_residual",
+    "iterations",
+}  # fmt: skip
+
+
+def test_steady_json_has_the_promised_keys_and_hertz_values():
+    result = CliRunner().invoke(cli, [*STEADY, "--json"])
+    assert result.exit_code == 0, result.output
+    out = json.loads(result.output)
+    assert STEADY_KEYS <= set(out)
+    hertz = hertz_line_contact(71e3, 0.1102, 1.669e9)
+    assert out["hertz_p_max_Pa"] == pytest.approx(hertz.max_pressure_Pa, rel=1e-12)
+    assert out["hertz_half_width_m"] == pytest.approx(hertz.half_width_m, rel=1e-12)
+    # smooth surfaces: no asperity load, no film parameter
+    assert out["asperity_load_fraction"] == 0.0
+    assert out["lambda_central"] is None
+    assert out["load_balance_residual"] < 1e-10
+    assert 0 < out["h_min_m"] < out["h_central_m"]
+
+
+def test_steady_rough_reports_film_parameter():
+    result = CliRunner().invoke(cli, [*STEADY, "--roughness", "1.95e-6", "--json"])
+    assert result.exit_code == 0, result.output
+    out = json.loads(result.output)
+    assert out["lambda_central"] == pytest.approx(out["h_central_m"] / 1.95e-6, rel=1e-12)
+    assert 0 < out["asperity_load_fraction"] < 1
+
+
+@pytest.mark.parametrize(
+    ("extra", "expected"),
+    [
+        (["--asperity", "nonsense", "--roughness", "1e-6"], "option --asperity: unknown"),
+        (["--viscosity", "-1"], "option --viscosity"),
+        (["--nodes", "3"], "option --nodes"),
+    ],
+)
+def test_steady_bad_options_exit_2_with_one_line(extra, expected):
+    result = CliRunner().invoke(cli, [*STEADY, *extra])
+    assert result.exit_code == 2
+    assert expected in result.output
+    assert "Traceback" not in result.output
+    assert len(result.output.strip().splitlines()) == 1
+
+
+def _write_csv(path, time, load, u_fem, u_tib):
+    rows = np.column_stack([time, load, u_fem, u_tib])
+    np.savetxt(path, rows, delimiter=",", header="time_s,load_N,u_fem_m_per_s,u_tib_m_per_s",
+               comments="")  # fmt: skip
+
+
+def test_transient_writes_dataset_with_units_and_figure(tmp_path):
+    time = np.linspace(0.0, 0.02, 5)
+    csv = tmp_path / "in.csv"
+    _write_csv(csv, time, np.full(5, 1500.0), np.full(5, 0.06), np.full(5, 0.02))
+    out = tmp_path / "run.nc"
+    result = CliRunner().invoke(
+        cli, ["ehl", "transient", str(csv), "--min-steps", "20", "--out", str(out), "--no-progress"]
+    )
+    assert result.exit_code == 0, result.output
+    assert out.exists() and out.with_suffix(".png").exists()
+    with xr.open_dataset(out) as ds:
+        assert ds["fluid_pressure"].dims == ("time", "x")
+        assert ds["fluid_pressure"].attrs["units"] == "Pa"
+        assert ds["film_thickness"].attrs["units"] == "m"
+        assert ds.attrs["completed"] == 1
+        # the load written back is the input load at every step
+        np.testing.assert_allclose(ds["load"].values, 1500.0, rtol=1e-12)
+        assert float(ds["load_balance_residual"].max()) < 1e-8
+        assert ds.sizes["time"] >= 21
+
+
+@pytest.mark.parametrize(
+    ("body", "expected"),
+    [
+        ("time_s,load_N\n0,1\n", "missing column"),
+        ("time_s,load_N,u_fem_m_per_s,u_tib_m_per_s\n0,1,0,0\n0,1,0,0\n", "time must increase"),
+    ],
+)
+def test_transient_bad_csv_exits_2(tmp_path, body, expected):
+    csv = tmp_path / "bad.csv"
+    csv.write_text(body)
+    result = CliRunner().invoke(
+        cli, ["ehl", "transient", str(csv), "--out", str(tmp_path / "x.nc")]
+    )
+    assert result.exit_code == 2
+    assert expected in result.output and str(csv) in result.output
+    assert not (tmp_path / "x.nc").exists()
+
+
+def test_transient_needs_exactly_one_input(tmp_path):
+    result = CliRunner().invoke(cli, ["ehl", "transient", "--out", str(tmp_path / "x.nc")])
+    assert result.exit_code == 2
+    assert "either INPUT.csv or --example gait" in result.output
