@@ -44,6 +44,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from scipy import sparse
 from scipy.linalg import lu_factor, lu_solve
 
 from kneetribo.errors import ConvergenceError
@@ -286,6 +287,10 @@ class LineContactDiscretisation:
             if contact.elastic
             else np.zeros((self.n, self.n))
         )
+        self._band_offsets = (-2, -1, 0, 1, 2)
+        index = np.arange(self.n)
+        self._band_rows = {o: index[max(0, -o) : self.n - max(0, o)] for o in self._band_offsets}
+        self._band_cols = {o: r + o for o, r in self._band_rows.items()}
         self.load_weights = np.full(self.n, self.dx)
         self.load_weights[[0, -1]] *= 0.5
         r = contact.radius_m
@@ -370,18 +375,17 @@ class LineContactDiscretisation:
             else:
                 shifted[-o:] = dpa[: n + o]
             m[o] -= band * shifted
-        k = self.kernel
+        # M K as a sparse-times-dense product (one C loop instead of five N² passes)
+        rows, cols = self._band_rows, self._band_cols
+        values = np.concatenate([m[o][rows[o]] for o in self._band_offsets])
+        banded = sparse.csr_matrix(
+            (values, (np.concatenate(list(rows.values())), np.concatenate(list(cols.values())))),
+            shape=(n, n),
+        )
         block = jac[:n, :n]
-        block[:] = m[0][:, None] * k
-        for o in (-2, -1, 1, 2):
-            if o > 0:
-                block[: n - o] += m[o][: n - o, None] * k[o:]
-            else:
-                block[-o:] += m[o][-o:, None] * k[: n + o]
-        idx = np.arange(n)
+        block[:] = banded @ self.kernel
         for o, band in b.p.items():
-            rows = idx[max(0, -o) : n - max(0, o)]
-            block[rows, rows + o] += band[rows]
+            block[rows[o], cols[o]] += band[rows[o]]
         jac[:n, n] = sum(m.values())  # row sums of M: dH/dH0 = 1
         jac[n, :n] = self.load_weights
         return jac

@@ -1,0 +1,97 @@
+"""Benchmark of the tribo-contact solver: one gait cycle of one compartment, and a steady solve.
+
+Run ``python benchmarks/ehl.py [--json] [--nodes N]``. Everything is timed in this one
+process, so the ratio against the dense reference implementation
+(:mod:`kneetribo.solvers.ehl_reference`) is meaningful even on a loaded machine; absolute
+times are not. BLAS threads are pinned to one before NumPy loads ("one core"), and the
+Greenwood–Tripp table is built before timing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--nodes", type=int, default=201, help="grid nodes (default 201)")
+    parser.add_argument("--min-steps", type=int, default=500, help="minimum time steps")
+    parser.add_argument(
+        "--reference-nodes", type=int, default=None, help="grid of the reference (default: same)"
+    )
+    args = parser.parse_args(argv)
+
+    from kneetribo.examples import gait_like_cycle
+    from kneetribo.physics import greenwood_tripp
+    from kneetribo.solvers.ehl_line import SolverSettings, TimeSettings, solve_steady
+    from kneetribo.solvers.ehl_reference import reference_steady
+    from kneetribo.stages.tribo import TriboContactStage
+
+    greenwood_tripp.f52(1.0)  # build the table outside the timings
+    stage = TriboContactStage(
+        solver=SolverSettings(nodes=args.nodes), time=TimeSettings(min_steps=args.min_steps)
+    )
+    contact = stage.contact()
+    cycle = gait_like_cycle()
+    length = 0.0283
+
+    start = time.perf_counter()
+    result = stage.run(cycle, length)
+    cycle_wall = time.perf_counter() - start
+    sol = result.solution
+
+    # steady: the load peak of the cycle at a typical stance entrainment speed
+    w_peak, u_steady = float(cycle.load_N.max()) / length, 0.02
+    repeats = 5
+    start = time.perf_counter()
+    for _ in range(repeats):
+        steady = solve_steady(contact, w_peak, u_steady, SolverSettings(nodes=args.nodes))
+    steady_wall = (time.perf_counter() - start) / repeats
+
+    ref_nodes = args.reference_nodes or args.nodes
+    start = time.perf_counter()
+    reference = reference_steady(contact, w_peak, u_steady, nodes=ref_nodes)
+    reference_wall = time.perf_counter() - start
+    agreement = abs(reference.h_c_m - float(steady.summary.central_film_m)) / float(
+        steady.summary.central_film_m
+    )
+
+    out = {
+        "nodes": args.nodes,
+        "cycle_wall_s": cycle_wall,
+        "cycle_steps": int(sol.time_s.size - 1),
+        "cycle_rejected_steps": int(sol.rejected_steps),
+        "cycle_newton_iterations": int(sol.newton_iterations.sum()),
+        "cycle_factorisations": int(sol.factorisations.sum()),
+        "time_per_step_ms": 1e3 * cycle_wall / max(1, sol.time_s.size - 1),
+        "steady_wall_s": steady_wall,
+        "steady_iterations": int(steady.newton.iterations),
+        "reference_nodes": ref_nodes,
+        "reference_steady_wall_s": reference_wall,
+        "steady_speedup_vs_reference": reference_wall / steady_wall,
+        "steady_relative_difference_vs_reference": agreement if ref_nodes == args.nodes else None,
+        "cycle_max_total_pressure_MPa": float(sol.summary.max_total_pressure_Pa.max() / 1e6),
+        "cycle_lambda_central_range": [
+            float(sol.summary.lambda_central.min()),
+            float(sol.summary.lambda_central.max()),
+        ],
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for key, value in out.items():
+            print(f"{key:40s} {value}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
