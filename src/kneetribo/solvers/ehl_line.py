@@ -864,10 +864,17 @@ def _local_error_norm(
     """
     q = corrected[:-1]
     loaded = q > 1e-3 * np.max(q)
-    h_c, h_p = disc.film(corrected)[loaded], disc.film(predicted)[loaded]
-    q_err = np.linalg.norm(q - predicted[:-1]) / np.linalg.norm(q)
+    film_c, film_p = disc.film(corrected), disc.film(predicted)
+    h_c, h_p = film_c[loaded], film_p[loaded]
+    q_norm = np.linalg.norm(q)
+    q_err = np.linalg.norm(q - predicted[:-1]) / q_norm
     h_err = np.linalg.norm(h_c - h_p) / np.linalg.norm(h_c)
-    return float(max(q_err, h_err))
+    # the fluid/asperity split of a smooth total pressure can oscillate on its own where the
+    # asperities carry most of the load, so the fluid pressure is checked separately
+    p_c = q - disc.asperity(film_c)[0]
+    p_p = predicted[:-1] - disc.asperity(film_p)[0]
+    p_err = np.linalg.norm(p_c - p_p) / q_norm
+    return float(max(q_err, h_err, p_err))
 
 
 def _extrapolate(times: list[float], states: list[np.ndarray], t: float) -> np.ndarray:
