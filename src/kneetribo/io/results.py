@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from kneetribo import __version__
+from kneetribo.io.atomic import atomic_write
 
 _PROFILE_VARIABLES = {
     "fluid_pressure": ("fluid_pressure_Pa", "Pa", "hydrodynamic (fluid) pressure p"),
@@ -104,22 +103,8 @@ def _attrs(units: str, long_name: str) -> dict[str, str]:
 
 
 def write_netcdf_atomic(dataset, path: str | Path) -> Path:
-    """Write ``dataset`` to ``path`` through a temporary file in the same folder.
-
-    A reader never sees a half-written file, and an interrupted write leaves any previous
-    file in place.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        dataset.to_netcdf(tmp, engine="netcdf4")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    """Write ``dataset`` to NetCDF at ``path`` atomically (see :mod:`kneetribo.io.atomic`)."""
+    return atomic_write(path, lambda tmp: dataset.to_netcdf(tmp, engine="netcdf4"))
 
 
 def finite_or_none(value) -> float | None:

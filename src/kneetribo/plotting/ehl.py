@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
+
+from kneetribo.io.atomic import atomic_write
 
 
 def plot_transient(result, path: str | Path, title: str | None = None) -> Path:
@@ -41,15 +41,7 @@ def plot_transient(result, path: str | Path, title: str | None = None) -> Path:
         fig.suptitle(title)
     if not sol.completed:
         axes[0].set_title(f"incomplete run: stopped at t = {t[-1]:.4g} s", color="C3")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=120)
-        os.replace(tmp, path)
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=120))
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path

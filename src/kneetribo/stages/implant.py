@@ -11,9 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -22,6 +19,7 @@ import numpy as np
 
 from kneetribo import __version__
 from kneetribo.errors import InputError
+from kneetribo.io.atomic import atomic_write
 from kneetribo.io.kinematics import KneeKinematics, read_knee_kinematics
 from kneetribo.io.stl import read_stl
 from kneetribo.physics.contact_kinematics import (
@@ -59,41 +57,6 @@ _CENTRE_FIELDS = (
 
 #: Largest length accepted in a geometry [m]; larger values are almost surely millimetres.
 _MAX_LENGTH_M = 0.5
-
-
-def _new_file_mode() -> int:
-    """Permissions of a newly created file under the current umask."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
-    """Write a file atomically: ``write(tmp)`` into the target folder, then rename.
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        Final file.
-    write : callable
-        Called with the temporary file's path; must create that file.
-    """
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputError(f"{path}: the output folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=folder)
-    os.close(fd)
-    tmp_path = Path(tmp)
-    try:
-        write(tmp_path)
-        # mkstemp creates the file private (0600); give it the mode a plain open() would
-        os.chmod(tmp_path, _new_file_mode())
-        os.replace(tmp_path, path)
-    except BaseException:
-        tmp_path.unlink(missing_ok=True)
-        raise
-    return path
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,6 @@ from kneetribo.errors import InputError
 from kneetribo.io.kinematics import KneeKinematics
 from kneetribo.stages.implant import (
     ImplantGeometry,
-    atomic_write,
     compute_contact_velocities,
     velocity_columns,
     write_velocities_csv,
@@ -86,18 +85,6 @@ def test_unknown_and_invalid_fields_name_file_and_field(tmp_path):
         ImplantGeometry.from_json(path)
     with pytest.raises(InputError, match="cannot be read"):
         ImplantGeometry.from_json(tmp_path / "absent.json")
-
-
-def test_atomic_write_leaves_nothing_when_writing_fails(tmp_path):
-    def broken(tmp):
-        tmp.write_text("half")
-        raise RuntimeError("disk full")
-
-    with pytest.raises(RuntimeError):
-        atomic_write(tmp_path / "out.csv", broken)
-    assert list(tmp_path.iterdir()) == []
-    with pytest.raises(InputError, match="output folder"):
-        atomic_write(tmp_path / "missing" / "out.csv", broken)
 
 
 def _kinematics(time_s, angles, translation, **kw):
