@@ -12,7 +12,9 @@ Johnson's contact modulus (``E' / 2``, see :mod:`kneetribo.physics.materials`) a
 
     F_n(lambda) = (2 pi)^(-1/2) * integral_lambda^inf (s - lambda)^n exp(-s²/2) ds.
 
-``F_{5/2}`` is tabulated here from the integral itself by adaptive quadrature and interpolated
+``F_{5/2}`` is tabulated here from the integral itself — evaluated exactly through its
+parabolic-cylinder-function form (:func:`greenwood_tripp_closed_form`), which the tests check
+against adaptive quadrature (:func:`greenwood_tripp_integral`) — and interpolated
 with cubic Hermite polynomials on ``log F_{5/2}`` using the exact derivative
 ``dF_{5/2}/dlambda = -(5/2) F_{3/2}``. The widely used power-law and polynomial fits are off by
 10–70 % above lambda = 2 (SPEC.md), where a knee implant operates.
@@ -31,7 +33,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy import integrate
+from scipy import integrate, special
 
 #: Range and spacing of the F_{5/2} table in lambda. Below the range (interpenetration of more
 #: than 10 sigma, never reached by a converged solution) log F is extrapolated linearly; above
@@ -77,11 +79,24 @@ class _HermiteTable:
     dlog_f: np.ndarray
 
 
+def greenwood_tripp_closed_form(order: float, film_parameter) -> np.ndarray:
+    """``F_n(lambda)`` through the parabolic cylinder function ``D_{-(n+1)}``.
+
+    With ``t = s - lambda`` the integral is ``integral_0^inf t^n exp(-(t+lambda)²/2) dt
+    = Gamma(n+1) exp(-lambda²/4) D_{-(n+1)}(lambda)`` (Gradshteyn & Ryzhik 3.462.1), so
+    ``F_n = Gamma(n+1) / sqrt(2 pi) * exp(-lambda²/4) * D_{-(n+1)}(lambda)``. Vectorised
+    and exact to rounding; :func:`greenwood_tripp_integral` checks it by quadrature.
+    """
+    lam = np.asarray(film_parameter, dtype=float)
+    cylinder, _ = special.pbdv(-(order + 1.0), lam)
+    return special.gamma(order + 1.0) / np.sqrt(2.0 * np.pi) * np.exp(-0.25 * lam**2) * cylinder
+
+
 @lru_cache(maxsize=1)
 def _f52_table() -> _HermiteTable:
     lam = np.arange(TABLE_LAMBDA_MIN, TABLE_LAMBDA_MAX + 0.5 * TABLE_LAMBDA_STEP, TABLE_LAMBDA_STEP)
-    f52 = np.array([greenwood_tripp_integral(2.5, v) for v in lam])
-    f32 = np.array([greenwood_tripp_integral(1.5, v) for v in lam])
+    f52 = greenwood_tripp_closed_form(2.5, lam)
+    f32 = greenwood_tripp_closed_form(1.5, lam)
     return _HermiteTable(
         lam0=float(lam[0]),
         step=TABLE_LAMBDA_STEP,
