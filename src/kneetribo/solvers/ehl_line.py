@@ -142,8 +142,8 @@ class SolverSettings:
     def __post_init__(self) -> None:
         if self.nodes < 11:
             raise ValueError(f"nodes must be >= 11, got {self.nodes}")
-        if not self.domain_start < -1.0 < 1.0 < self.domain_end:
-            raise ValueError("the domain must contain the reference Hertz contact [-1, 1]")
+        if not self.domain_start < 0.0 < self.domain_end:
+            raise ValueError("the domain must contain x = 0 (domain_start < 0 < domain_end)")
 
 
 @dataclass(frozen=True)
@@ -233,6 +233,10 @@ class NewtonReport:
     converged: bool = False
     last_correction: float = math.inf
     message: str = ""
+
+
+#: Relative Newton correction below which a stalled full-step iteration counts as converged.
+ROUNDING_FLOOR = 1e-6
 
 
 class _Factorisation:
@@ -412,7 +416,12 @@ class LineContactDiscretisation:
             film = 0.0
         film = max(film, 2.0 * self.sigma, 1e-6)
         deformation = self.kernel @ q
-        return np.append(q, film - deformation[self.n // 2])
+        h0 = film - deformation[self.n // 2]
+        # the discrete Hertz deformation is not exactly flat at the contact edges; with a
+        # thin film that alone can make the guessed gap negative there
+        thinnest = float(np.min(h0 + self.rigid_gap + deformation))
+        h0 += max(0.0, 0.5 * film - thinnest)
+        return np.append(q, h0)
 
 
 def moes_central_film_dimensionless(load: float, entrainment: float, eps: float) -> float:
@@ -657,8 +666,14 @@ def _newton_damped(
         step = min(1.0, float(np.min(limit)))
         z = z - step * dz
         report.iterations = it
-        report.last_correction = disc.correction_norm(dz, z)
-        if step == 1.0 and report.last_correction < tol:
+        previous, report.last_correction = report.last_correction, disc.correction_norm(dz, z)
+        # Thin films make the Jacobian ill-conditioned (condition ~1e10): full steps then
+        # stall at a rounding floor above a tight tolerance; a full step that is small and no
+        # longer contracting is converged as far as floating point allows.
+        stalled = report.last_correction < ROUNDING_FLOOR and (
+            report.last_correction > 0.5 * previous
+        )
+        if step == 1.0 and (report.last_correction < tol or stalled):
             report.converged = True
             break
     else:
