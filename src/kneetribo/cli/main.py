@@ -7,7 +7,15 @@ code 2 (no traceback), as promised in the README.
 
 from __future__ import annotations
 
+import os
 import sys
+
+# The solvers factorise dense matrices of a few hundred rows, for which one BLAS thread is
+# fastest, and a multithreaded OpenBLAS competing with other processes on a small machine is
+# up to ~100x slower (measured on the 2-core CI machine). Must be set before NumPy loads;
+# an explicit setting by the user wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 import click
 
