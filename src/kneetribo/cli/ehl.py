@@ -55,7 +55,7 @@ def ehl() -> None:
     show_default=True,
     help="Greenwood-Tripp parameter set (engineering-typical, calibrated-marian2023)",
 )
-@click.option("--nodes", type=int, default=201, show_default=True, help="grid nodes")
+@click.option("--nodes", type=int, default=801, show_default=True, help="grid nodes")
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
 def steady(
     radius_m,
