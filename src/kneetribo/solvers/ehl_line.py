@@ -779,7 +779,8 @@ def _newton_chord(
         if damping < 1.0:  # a damped step says nothing about the contraction rate
             previous = math.inf
             continue
-        if (math.isfinite(theta) and theta / (1.0 - theta) * size < tol) or (
+        contracting = math.isfinite(theta) and theta < 1.0
+        if (contracting and theta / (1.0 - theta) * size < tol) or (
             age == 1 and size < 0.1 * tol
         ):
             report.converged = True
@@ -1033,7 +1034,15 @@ def solve_transient(
         history = a1 * films[-1] + (a2 * films[-2] if a2 else 0.0)
         u_new, load_new = conditions_at(t_new)
         cond = _Conditions(u_new, load_new, a0, history)
-        z_pred = _extrapolate(times, states, t_new) if len(states) >= 2 else states[-1]
+        # an imposed initial separation is no solution of the equations: never extrapolate
+        # from it
+        first_solution = 1 if initial_separation_m is not None else 0
+        history_times, history_states = times[first_solution:], states[first_solution:]
+        z_pred = (
+            _extrapolate(history_times, history_states, t_new)
+            if len(history_states) >= 2
+            else states[-1]
+        )
         if not np.min(disc.film(z_pred)) > 0:
             z_pred = states[-1]
         z_new, rep = _newton_chord(
@@ -1055,8 +1064,8 @@ def solve_transient(
             dt = max(0.25 * dt, dt_min)
             continue
         error_ratio = 0.0
-        if ts.adaptive and len(states) >= 3:
-            z_quad = _extrapolate(times, states, t_new)
+        if ts.adaptive and len(history_states) >= 3:
+            z_quad = _extrapolate(history_times, history_states, t_new)
             error = _local_error_norm(disc, z_new, z_quad)
             # Milne's device for BDF2 with a quadratic predictor: LTE ≈ 2/11 (z - z_pred)
             error_ratio = (2.0 / 11.0) * error / ts.relative_tolerance
