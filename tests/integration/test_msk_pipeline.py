@@ -132,3 +132,52 @@ def test_cli_bad_mass_exit_code_2(og1, tmp_path):
     )
     assert result.exit_code == 2
     assert "mass must be a positive" in result.output
+
+
+@pytest.mark.slow
+def test_knee_healthy_static_route_solves_every_frame(shared_data, tmp_path):
+    from kneetribo.msk.pipeline import MskSettings, run_msk
+
+    folder = shared_data / "knee-healthy"
+    result = run_msk(
+        folder / "overground_17.trc",
+        mass_kg=73.4,  # from the mean vertical GRF over the trial (no mass in the data)
+        out_dir=tmp_path,
+        grf_file=folder / "overground_17_grf.mot",
+        external_loads_file=folder / "overground_17_ext_loads.xml",
+        static_trc=folder / "static1.trc",
+        settings=MskSettings(side="right"),
+        progress=lambda _: None,
+    )
+    # With "Melb" (medial elbow) mapped onto the femur and "Forearm" onto the humerus, the
+    # static pose was wrong, IK erred by 25 mm RMS and static optimisation failed from
+    # the first frames ("model appears too weak").
+    assert result.so_failed_times_s == []
+    assert result.marker_rms_m["mean"] < 0.018 and result.marker_max_m["max"] < 0.05
+    assert 2.0 < result.peak_force_bw_first_half[0] < 5.0
+    assert result.residual_force_n["max_bw"] < 0.15
+
+
+@pytest.mark.slow
+def test_subject01_markers_moved_since_static_are_not_tracked(shared_data, tmp_path):
+    from kneetribo.msk.pipeline import MskSettings, run_msk
+
+    folder = shared_data / "opensim-models" / "subject01"
+    result = run_msk(
+        folder / "subject01_walk1.trc",
+        mass_kg=72.6,  # subject01_Setup_Scale.xml
+        out_dir=tmp_path,
+        grf_file=folder / "subject01_walk1_grf.mot",
+        external_loads_file=folder / "subject01_walk1_grf.xml",
+        static_trc=folder / "subject01_static.trc",
+        settings=MskSettings(side="right"),
+        progress=lambda _: None,
+    )
+    note = next(n for n in result.notes if n.startswith("not tracked (moved"))
+    for name in ("R.Acromium", "L.Acromium", "Top.Head"):
+        assert name in note
+    assert any(n.startswith("upper-limb markers not tracked") for n in result.notes)
+    # 26 mm RMS / 73 mm max while the torso and pelvis chased the moved shoulder markers and
+    # the arm markers (Rajagopal has no shoulder girdle); ~13 mm without them.
+    assert result.marker_rms_m["mean"] < 0.016 and result.marker_max_m["max"] < 0.05
+    assert result.so_failed_times_s == []

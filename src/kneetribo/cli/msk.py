@@ -119,5 +119,10 @@ def msk(
         f"marker error RMS mean {1e3 * result.marker_rms_m['mean']:.1f} mm, max marker error "
         f"{1e3 * result.marker_max_m['max']:.1f} mm; SO failed frames: "
         f"{len(result.so_failed_times_s)}"
+        + (
+            f" (re-solved with the looser retry tolerance: {len(result.so_retried_times_s)})"
+            if result.so_retried_times_s
+            else ""
+        )
     )
     click.echo(f"results in {out}")

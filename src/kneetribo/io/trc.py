@@ -259,8 +259,11 @@ def read_trc(
 def write_trc(path: str | os.PathLike, markers: MarkerTrajectories, *, units: str = "mm") -> Path:
     """Write marker trajectories as a ``.trc`` file, atomically.
 
-    Gaps (NaN) are written as empty fields, which OpenSim reads as missing samples (its
-    inverse kinematics then ignores that marker in that frame).
+    Gaps (NaN) are written as ``NaN``, which OpenSim reads as missing samples (its inverse
+    kinematics then ignores that marker in that frame). Empty fields would do in the middle
+    of a row, but OpenSim 4.6's TRC reader drops empty fields at the end of a row and then
+    rejects the row ("Unexpected number of columns"; DM's treadmill trial, whose last
+    markers drop out).
 
     Parameters
     ----------
@@ -292,7 +295,7 @@ def write_trc(path: str | os.PathLike, markers: MarkerTrajectories, *, units: st
     body = []
     for frame in range(n_frames):
         values = markers.positions_m[frame].reshape(-1) * scale
-        text = "\t".join("" if np.isnan(v) else f"{v:.6f}" for v in values)
+        text = "\t".join("NaN" if np.isnan(v) else f"{v:.6f}" for v in values)
         body.append(f"{frame + 1}\t{markers.time_s[frame]:.6f}\t{text}")
     atomic_write_text(path, "\n".join(header + body) + "\n")
     return path

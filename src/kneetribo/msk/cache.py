@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 #: Bump when the meaning of a cached output changes, to invalidate all old entries.
-CACHE_VERSION = "2"
+CACHE_VERSION = "3"
 
 
 def file_digest(path: str | os.PathLike) -> str:

@@ -435,8 +435,67 @@ def add_reserve_actuators(
     return added
 
 
-_FAILED = re.compile(r"could not find a solution at time\s*=\s*([-+0-9.eE]+)", re.IGNORECASE)
-_SO_TIME = re.compile(r"time\s*=\s*([-+0-9.eE]+)")
+# OpenSim ends the sentence with a period ("... at time = 2.4999699999999523."): the number
+# pattern must not swallow it.
+def with_stronger_reserves(model_in: Path, model_out: Path, suffix: str, strength: float) -> int:
+    """Copy a model, setting the reserves of the coordinates ending in ``_<suffix>`` to
+    ``strength`` (the ``reserve_*`` actuators of :func:`add_reserve_actuators`).
+
+    Returns the number of actuators changed.
+    """
+    tree = ET.parse(model_in)
+    changed = 0
+    for actuator in tree.getroot().iter("CoordinateActuator"):
+        name = actuator.get("name", "")
+        coordinate = (actuator.findtext("coordinate") or "").strip()
+        if name.startswith("reserve_") and coordinate.endswith(f"_{suffix}"):
+            node = actuator.find("optimal_force")
+            if node is None:
+                node = ET.SubElement(actuator, "optimal_force")
+            node.text = f"{strength:g}"
+            changed += 1
+    tree.write(model_out)
+    return changed
+
+
+_FAILED = re.compile(
+    r"could not find a solution at time\s*=\s*([-+]?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?)",
+    re.IGNORECASE,
+)
+
+
+def failed_times_in_log(text: str) -> list[float]:
+    """Times [s] of the frames StaticOptimization reports as unsolved in its log text."""
+    return [float(m.group(1)) for m in _FAILED.finditer(text)]
+
+
+def _table_rows(path: Path) -> tuple[list[str], list[tuple[float, str]]]:
+    lines = path.read_text().splitlines()
+    end = next(i for i, line in enumerate(lines) if line.strip().lower() == "endheader")
+    head = lines[: end + 2]  # header, "endheader" and the column labels
+    rows = [(float(line.split()[0]), line) for line in lines[end + 2 :] if line.strip()]
+    return head, rows
+
+
+def splice_rows(target: Path, source: Path, times: list[float], tol: float = 1e-6) -> list[float]:
+    """Replace the rows of ``target`` at ``times`` by the rows of ``source`` at those times.
+
+    Both files are OpenSim tables with the same columns (two StaticOptimization runs of one
+    model). Rows are matched by time within ``tol``; returns the times actually replaced.
+    """
+    head, rows = _table_rows(target)
+    _, new_rows = _table_rows(source)
+    replaced = []
+    for t in times:
+        match = [line for time, line in new_rows if abs(time - t) <= tol]
+        index = [k for k, (time, _) in enumerate(rows) if abs(time - t) <= tol]
+        if match and index:
+            rows[index[0]] = (rows[index[0]][0], match[0])
+            replaced.append(t)
+    tmp = target.with_suffix(target.suffix + ".tmp")
+    tmp.write_text("\n".join(head + [line for _, line in rows]) + "\n")
+    os.replace(tmp, target)
+    return replaced
 
 
 def _analyze_setup(
@@ -530,7 +589,7 @@ def static_optimization(
     with opensim_log(folder) as log:
         _run_tool(osim.AnalyzeTool(str(setup)), "AnalyzeTool (StaticOptimization)", log)
     text = log.read_text(errors="replace") if log.is_file() else ""
-    failed = [float(m.group(1)) for m in _FAILED.finditer(text)]
+    failed = failed_times_in_log(text)
     forces = folder / "so_StaticOptimization_force.sto"
     activations = folder / "so_StaticOptimization_activation.sto"
     if not forces.is_file():

@@ -65,6 +65,23 @@ class MskSettings:
         frames of DM og1 unsolved with exponent 5; 1e-3 with 2000 iterations solves all.
     so_max_iterations : int
         Iteration limit of the optimiser per frame.
+    so_retry_tolerance : float or None
+        Frames the optimiser leaves unsolved are solved again, warm-started from the five
+        frames before them, with this looser convergence criterion (None: no retry).
+        Frames still unsolved are reported as failed; retried ones are listed in the summary.
+    so_retry_max_iterations : int
+        Iteration limit of the retry.
+    so_retry_contralateral_reserve_nm : float or None
+        Strength of the other leg's reserves in a second retry of frames still unsolved
+        (it does not change the chosen leg's solution; None: no second retry).
+    track_upper_limbs : bool
+        Static-trial route only: track the arm markers in IK. Off by default: Rajagopal's
+        shoulder is a ball joint on the thorax with no shoulder girdle, so while walking the
+        arm markers (and acromia) cannot all be matched, and IK then tilts the torso and
+        pelvis to reach them (subject01: pelvis tilt 23° off what its own markers say,
+        marker RMS 23 mm; 13 mm without the arm markers). The arms do not enter the chosen
+        knee's loads (another branch of the tree); they change the pelvis residuals a
+        little. The DM route always tracks them (its markers were placed on the trial).
     residual_optimal_force_n : float
         Optimal force of the pelvis residual actuators [N or N·m].
     reserve_optimal_force_nm : float
@@ -98,6 +115,10 @@ class MskSettings:
     residual_optimal_force_n: float = 100.0
     reserve_optimal_force_nm: float = 1.0
     driver_optimal_force_nm: float | None = 100.0
+    so_retry_tolerance: float | None = 1e-2
+    so_retry_contralateral_reserve_nm: float | None = 100.0
+    track_upper_limbs: bool = False
+    so_retry_max_iterations: int = 5000
     lowpass_hz: float = 6.0
     grf_lowpass_hz: float | None = 6.0
     force_threshold_n: float = 20.0
@@ -140,6 +161,8 @@ class MskResult:
     peak_axial_bw_second_half: list[float] = field(default_factory=list)
     #: Largest leg reserve torque (any coordinate) over the cycles [N·m].
     reserve_max_nm: float = 0.0
+    #: Frames first left unsolved by the optimiser and solved by the retry [s].
+    so_retried_times_s: list[float] = field(default_factory=list)
 
 
 def _progress(message: str) -> None:
@@ -199,6 +222,14 @@ def detect_cycles(
     Heel strikes from the plates under that foot (threshold on the vertical force) are
     used where they exist; the heel-marker events (Zeni et al. 2008) fill in the others.
 
+    A cycle is used when the chosen foot's stance is on a plate and the other foot's
+    stances overlapping it are too (its vertical plate force is above the threshold at the
+    cycle's start and end, and its heel strike inside the cycle is on a plate). When no
+    cycle passes, the cycles with only the chosen foot on the plates are used and listed in
+    ``events["contralateral_off_plates"]`` (DM og4, og5, og6, og9: the left stance around
+    the right heel strike is off the plates): the chosen knee is unaffected, the pelvis
+    residuals of those cycles are not meaningful.
+
     Raises
     ------
     InputError
@@ -235,32 +266,55 @@ def detect_cycles(
                 grf.time_s, vertical, threshold_n=settings.force_threshold_n
             )
 
-    def on_plates(cycle: tuple[float, float]) -> bool:
-        # Inverse dynamics needs every stance of the cycle on a plate: the chosen foot's
-        # from the cycle start, and the other foot's that overlap the cycle (the one begun
-        # before it, about half a cycle earlier, and the one within it).
+    contra_vertical = (
+        _foot_vertical_force(grf, loads, other) if grf is not None and loads is not None else None
+    )
+
+    def own_on_plates(cycle: tuple[float, float]) -> bool:
+        # The chosen foot's stance from the cycle start must be on a plate.
+        return plate.size > 0 and np.min(np.abs(plate - cycle[0])) <= 1e-6
+
+    def contra_on_plates(cycle: tuple[float, float]) -> bool:
+        # The other foot's stances that overlap the cycle: the one in progress at the cycle
+        # start and at its end (double support: a plate under that foot must be loaded
+        # there) and the one that begins within the cycle.
         a, b = cycle
-        if plate.size == 0 or np.min(np.abs(plate - a)) > 1e-6:
+        if contra_vertical is None:
             return False
-        for t in contra_kinematic[(contra_kinematic > a - 0.6 * (b - a)) & (contra_kinematic < b)]:
+        for t in (a + 0.01, b - 0.01):
+            if np.interp(t, grf.time_s, contra_vertical) <= settings.force_threshold_n:
+                return False
+        for t in contra_kinematic[(contra_kinematic > a) & (contra_kinematic < b)]:
             if contra_plate.size == 0 or np.min(np.abs(contra_plate - t)) > 0.15:
                 return False
         return True
 
-    covered = [c for c in cycles if on_plates(c)] if grf is not None else cycles
+    partial: list[tuple[float, float]] = []
+    if grf is None:
+        covered = cycles
+    else:
+        covered = [c for c in cycles if own_on_plates(c) and contra_on_plates(c)]
+        if not covered:
+            # The knee of the chosen side depends only on that leg's ground reaction (its
+            # joint moments and reaction come from the leg's own sub-tree, and no muscle
+            # crosses both legs): a cycle with the other foot off the plates for part of it
+            # still gives valid knee loads, but pelvis residuals there are meaningless.
+            covered = partial = [c for c in cycles if own_on_plates(c)]
     if not covered:
         raise InputError(
             f"{markers.path}: none of the {settings.side} cycles "
             + ", ".join(f"{a:.3f}–{b:.3f} s" for a, b in cycles)
-            + " has all its stance phases on force plates"
+            + f" has the {settings.side} stance on a force plate"
         )
     cycles = covered
     if settings.max_cycles is not None:
         cycles = cycles[: settings.max_cycles]
+        partial = [c for c in partial if c in cycles]
     return cycles, {
         "heel_marker": heel,
         "kinematic_heel_strikes_s": kinematic.tolist(),
         "plate_heel_strikes_s": plate.tolist(),
+        "contralateral_off_plates": [list(c) for c in partial],
     }
 
 
@@ -534,6 +588,47 @@ def _attach_cluster_markers(
     return added
 
 
+def moved_markers(
+    body_of: dict[str, str],
+    static: MarkerTrajectories,
+    static_range: tuple[float, float],
+    trial: MarkerTrajectories,
+    names: list[str],
+    threshold_m: float = 0.02,
+) -> dict[str, float]:
+    """Markers whose place on their body differs between the static and the walking trial.
+
+    For every body with at least three markers present in both trials, the distance of
+    each pair of its markers in the static frames is compared with its median over the
+    walking trial; a marker whose median change (over the pairs it belongs to) exceeds
+    ``threshold_m`` has moved on the skin or been re-applied, and no rigid body can follow
+    it. Returns marker → that median change [m]. (subject01: the acromion markers are
+    77 mm further apart and the head marker 70 mm further from them while walking than in
+    the static trial — unfittable, they pulled the torso and pelvis off by 5–6 cm.)
+    """
+    window = static.select(*static_range)
+    by_body: dict[str, list[str]] = {}
+    for name in names:
+        if name in body_of and name in window.marker_names and name in trial.marker_names:
+            by_body.setdefault(body_of[name], []).append(name)
+    moved = {}
+    for members in by_body.values():
+        if len(members) < 3:
+            continue
+        change: dict[str, list[float]] = {n: [] for n in members}
+        for i, a in enumerate(members):
+            for b in members[i + 1 :]:
+                d_static = np.nanmean(np.linalg.norm(window.marker(a) - window.marker(b), axis=1))
+                d_trial = np.nanmedian(np.linalg.norm(trial.marker(a) - trial.marker(b), axis=1))
+                if np.isfinite(d_static) and np.isfinite(d_trial):
+                    change[a].append(abs(d_trial - d_static))
+                    change[b].append(abs(d_trial - d_static))
+        for name, values in change.items():
+            if values and float(np.median(values)) > threshold_m:
+                moved[name] = float(np.median(values))
+    return moved
+
+
 # ---------------------------------------------------------------------------------------------
 # Ground reactions
 
@@ -576,6 +671,81 @@ def _filtered_loads(
 
 # ---------------------------------------------------------------------------------------------
 # The pipeline
+
+
+def _retry_failed_frames(
+    folder: Path,
+    failed: list[float],
+    forces: Path,
+    activations: Path,
+    window: tuple[float, float],
+    dt: float,
+    settings: MskSettings,
+    inputs: dict,
+) -> list[float]:
+    """Solve the frames StaticOptimization left unsolved again and splice them in.
+
+    Consecutive failed frames are grouped; each group is re-solved from five frames
+    before it (a warm start from solved frames) with ``so_retry_tolerance`` and
+    ``so_retry_max_iterations``. AnalyzeTool filters the whole coordinate file whatever the
+    analysed window, so the kinematics of a re-solved frame are those of the first run.
+
+    Frames still unsolved get a second attempt in which the *other* leg's reserves have
+    ``so_retry_contralateral_reserve_nm``: the problem is separable (no muscle crosses
+    both legs, none acts on the pelvis coordinates), so the chosen leg's muscle forces and
+    knee reaction do not depend on the other leg's reserves, and the optimiser no longer
+    fails where the other leg's muscles saturate (DM treadmill: the left hip extensors at
+    the left heel strike, "model appears too weak").
+
+    Returns
+    -------
+    list of float
+        Times [s] now solved (their rows replaced in the force and activation files).
+    """
+    from kneetribo.msk import opensim_tools as ot
+
+    if not failed or settings.so_retry_tolerance is None:
+        return []
+    groups: list[list[float]] = []
+    for t in sorted(failed):
+        if groups and t - groups[-1][-1] <= 5.5 * dt:
+            groups[-1].append(t)
+        else:
+            groups.append([t])
+    models = [folder / "model_reserves.osim"]
+    if settings.so_retry_contralateral_reserve_nm is not None:
+        other = "l" if settings.suffix == "r" else "r"
+        strong = folder / "model_reserves_strong_other_leg.osim"
+        ot.with_stronger_reserves(
+            models[0], strong, other, settings.so_retry_contralateral_reserve_nm
+        )
+        models.append(strong)
+    solved: list[float] = []
+    for k, group in enumerate(groups, start=1):
+        for attempt, model in enumerate(models, start=1):
+            group = [t for t in group if t not in solved]
+            if not group:
+                break
+            sub = folder / f"retry{k}_{attempt}"
+            sub.mkdir(exist_ok=True)
+            t0 = max(window[0], group[0] - 5 * dt)
+            t1 = min(window[1], group[-1] + 0.5 * dt)
+            f, a, still = ot.static_optimization(
+                sub,
+                model=model,
+                motion=inputs["motion"],
+                external_loads=inputs["external"],
+                time_range=(t0, t1),
+                lowpass_hz=settings.lowpass_hz,
+                activation_exponent=settings.activation_exponent,
+                tolerance=settings.so_retry_tolerance,
+                max_iterations=settings.so_retry_max_iterations,
+            )
+            good = [t for t in group if not any(abs(t - u) < 1e-6 for u in still)]
+            replaced = ot.splice_rows(forces, f, good)
+            ot.splice_rows(activations, a, replaced)
+            solved += replaced
+    return solved
 
 
 def _stats(values: np.ndarray) -> dict:
@@ -693,6 +863,15 @@ def run_msk(
         )
 
     cycles, events = detect_cycles(markers, settings, grf, loads)
+    if events["contralateral_off_plates"]:
+        message = (
+            "the other foot is off the force plates during part of cycle(s) "
+            + ", ".join(f"{a:.3f}–{b:.3f} s" for a, b in events["contralateral_off_plates"])
+            + ": the pelvis residuals there are not meaningful (the chosen knee's loads "
+            "depend only on its own leg's ground reaction)"
+        )
+        notes.append(message)
+        progress("note: " + message)
     dt = 1.0 / markers.rate_hz
     t0 = max(markers.time_s[0], cycles[0][0] - settings.pad_s)
     t1 = min(markers.time_s[-1], cycles[-1][1] + settings.pad_s)
@@ -846,8 +1025,31 @@ def run_msk(
         notes.append("trial markers not on the model (not tracked): " + ", ".join(lacking))
         progress("note: not tracked (not on the model): " + ", ".join(lacking))
 
+    if static_trc is not None:
+        body_of = {n: body for n, (body, _) in ot.model_markers(model).items()}
+        mid = 0.5 * (static.time_s[0] + static.time_s[-1])
+        static_window = (max(static.time_s[0], mid - 0.5), min(static.time_s[-1], mid + 0.5))
+        moved = moved_markers(body_of, static, static_window, markers, usable)
+        if not settings.track_upper_limbs:
+            limbs = ("humerus_", "ulna_", "radius_", "hand_")
+            arm_markers = [n for n in usable if body_of.get(n, "").startswith(limbs)]
+            if arm_markers:
+                message = "upper-limb markers not tracked (track_upper_limbs=False): " + (
+                    ", ".join(arm_markers)
+                )
+                notes.append(message)
+                progress("note: " + message)
+            usable = [n for n in usable if n not in arm_markers]
+        if moved:
+            usable = [n for n in usable if n not in moved]
+            message = "not tracked (moved on their body between the static and this trial): " + (
+                ", ".join(f"{n} ({1e3 * d:.0f} mm)" for n, d in sorted(moved.items()))
+            )
+            notes.append(message)
+            progress("note: " + message)
+
     window = (float(t0), float(t1))
-    common = {"model": model, "trc": clean_trc, "window": list(window)}
+    common = {"model": model, "trc": clean_trc, "window": list(window), "tracked": usable}
 
     # --- IK ---
     def ik(folder: Path) -> dict:
@@ -877,7 +1079,15 @@ def run_msk(
         loads_step,
     )
     external = step.folder / "external_loads.xml"
-    ik_key = {**common, "ik": motion, "loads": external, "lowpass": settings.lowpass_hz}
+    # The XML names its data file relatively ("grf.sto"): it is the same text for every
+    # GRF cut-off, so the (filtered) data file must enter the keys too.
+    ik_key = {
+        **common,
+        "ik": motion,
+        "loads": external,
+        "grf_data": step.folder / "grf.sto",
+        "lowpass": settings.lowpass_hz,
+    }
 
     # --- ID ---
     def id_(folder: Path) -> dict:
@@ -896,6 +1106,10 @@ def run_msk(
     id_table = read_sto(step.folder / "id.sto")
 
     # --- SO ---
+    motion_times = read_sto(motion).time_s
+    motion_dt = float(np.median(np.diff(motion_times)))
+    so_inputs = {"motion": motion, "external": external}
+
     def so(folder: Path) -> dict:
         reserves = ot.add_reserve_actuators(
             model,
@@ -904,7 +1118,7 @@ def run_msk(
             reserve_optimal_force=settings.reserve_optimal_force_nm,
             driver_optimal_force=settings.driver_optimal_force_nm,
         )
-        _, _, failed = ot.static_optimization(
+        forces, activations, failed = ot.static_optimization(
             folder,
             model=folder / "model_reserves.osim",
             motion=motion,
@@ -915,7 +1129,11 @@ def run_msk(
             tolerance=settings.so_tolerance,
             max_iterations=settings.so_max_iterations,
         )
-        return {"failed_times_s": failed, "reserves": reserves}
+        retried = _retry_failed_frames(
+            folder, failed, forces, activations, window, motion_dt, settings, so_inputs
+        )
+        failed = sorted(set(failed) - set(retried))
+        return {"failed_times_s": failed, "retried_times_s": retried, "reserves": reserves}
 
     so_key = {
         **ik_key,
@@ -925,11 +1143,19 @@ def run_msk(
         "residual": settings.residual_optimal_force_n,
         "reserve": settings.reserve_optimal_force_nm,
         "driver": settings.driver_optimal_force_nm,
+        "retry": [
+            settings.so_retry_tolerance,
+            settings.so_retry_max_iterations,
+            settings.so_retry_contralateral_reserve_nm,
+        ],
     }
     step = cache.run("so", so_key, so)
     record("so", step)
     so_folder = step.folder
     failed = list(step.info.get("failed_times_s", []))
+    retried = list(step.info.get("retried_times_s", []))
+    if retried:
+        progress(f"static optimisation: re-solved {len(retried)} frame(s) at {retried}")
     progress(
         f"static optimisation: {len(failed)} failed frame(s)" + (f" at {failed}" if failed else "")
     )
@@ -973,6 +1199,7 @@ def run_msk(
         failed=failed,
         joint=joint,
     )
+    result.so_retried_times_s = retried
     result.step_seconds = seconds
     result.cache_hits = hits
     result.notes = notes + [f"events: {json.dumps(events)}"]

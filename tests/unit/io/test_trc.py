@@ -100,3 +100,18 @@ def test_real_dm_trial(shared_data):
     # The pelvis is about 1 m above the floor (y up, metres).
     assert 0.8 < np.nanmean(markers.marker("R_Asis")[:, 1]) < 1.1
     np.testing.assert_allclose(np.diff(markers.time_s), 1 / 120, atol=1e-5)
+
+
+def test_trailing_gap_is_written_as_nan_and_opensim_reads_it(tmp_path):
+    # OpenSim 4.6 drops empty fields at the end of a row and then rejects the row; the
+    # writer spells gaps "NaN" (DM's treadmill trial loses its last markers at times).
+    positions = np.arange(2 * 2 * 3, dtype=float).reshape(2, 2, 3) * 0.01 + 0.1
+    positions[1, 1, :] = np.nan  # the last marker of the last row
+    original = MarkerTrajectories(None, np.array([0.0, 0.01]), positions, ("P", "Q"), 100.0)
+    path = write_trc(tmp_path / "gap.trc", original)
+    last = path.read_text().splitlines()[-1].split("\t")
+    assert last[-3:] == ["NaN", "NaN", "NaN"] and len(last) == 2 + 2 * 3
+    np.testing.assert_allclose(read_trc(path).positions_m, positions, atol=1e-9)
+    osim = pytest.importorskip("opensim")
+    table = osim.TimeSeriesTableVec3(str(path))
+    assert table.getNumRows() == 2
