@@ -7,6 +7,12 @@ from pathlib import Path
 
 import pytest
 
+# The EHL tests factorise dense matrices of a few hundred rows. On this 2-core machine a
+# multithreaded OpenBLAS competing with other processes makes them ~100x slower (measured:
+# 2.6 s instead of 0.03 s for a 201-node steady solve), so the suite runs single-threaded BLAS
+# unless the caller chose otherwise. Set before numpy is first imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 
 @pytest.fixture(scope="session")
 def shared_data() -> Path:

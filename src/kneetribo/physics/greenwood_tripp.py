@@ -84,8 +84,9 @@ def greenwood_tripp_closed_form(order: float, film_parameter) -> np.ndarray:
 
     With ``t = s - lambda`` the integral is ``integral_0^inf t^n exp(-(t+lambda)²/2) dt
     = Gamma(n+1) exp(-lambda²/4) D_{-(n+1)}(lambda)`` (Gradshteyn & Ryzhik 3.462.1), so
-    ``F_n = Gamma(n+1) / sqrt(2 pi) * exp(-lambda²/4) * D_{-(n+1)}(lambda)``. Vectorised
-    and exact to rounding; :func:`greenwood_tripp_integral` checks it by quadrature.
+    ``F_n = Gamma(n+1) / sqrt(2 pi) * exp(-lambda²/4) * D_{-(n+1)}(lambda)``. Vectorised;
+    scipy's ``pbdv`` is accurate to a few 1e-9 relative here (largest near lambda ≈ 6), which
+    :func:`greenwood_tripp_integral` checks by quadrature.
     """
     lam = np.asarray(film_parameter, dtype=float)
     cylinder, _ = special.pbdv(-(order + 1.0), lam)

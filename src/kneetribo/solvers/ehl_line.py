@@ -549,13 +549,23 @@ def _summary(
     eta, rho = disc.contact.viscosity_Pa_s, disc.contact.density_kg_per_m3
     dx = x[1] - x[0]
 
+    forward = np.asarray(entrainment_m_per_s) >= 0
+
     def flow(i0: int, i1: int) -> np.ndarray:
-        h_face = 0.5 * (film[:, i0] + film[:, i1])
+        # the face film of the discrete Couette flux (second-order upwind, first-order on
+        # the face next to the inflow boundary; kneetribo.physics.reynolds.couette_face_film)
+        # so that these are the fluxes the scheme conserves
+        if i0 == 0:
+            h_face = np.where(forward, film[:, 0], 1.5 * film[:, 1] - 0.5 * film[:, 2])
+        else:
+            h_face = np.where(forward, 1.5 * film[:, -2] - 0.5 * film[:, -3], film[:, -1])
         h3_face = 0.5 * (film[:, i0] ** 3 + film[:, i1] ** 3)
         dpdx = (fluid[:, i1] - fluid[:, i0]) / dx
         return rho * (entrainment_m_per_s * h_face - h3_face / (12 * eta) * dpdx)
 
     w = np.asarray(load_per_length_N_per_m, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):  # an imposed unloaded initial state
+        asperity_fraction = np.where(w_total > 0, w_asp / w_total, np.nan)
     return ContactSummary(
         max_total_pressure_Pa=total.max(axis=1),
         max_fluid_pressure_Pa=fluid.max(axis=1),
@@ -563,7 +573,7 @@ def _summary(
         min_film_m=min_film,
         lambda_central=film[:, centre] / sigma,
         lambda_min=min_film / sigma,
-        asperity_load_fraction=w_asp / w_total,
+        asperity_load_fraction=asperity_fraction,
         asperity_load_per_length_N_per_m=w_asp,
         load_balance_residual=np.abs(w_total - w) / w,
         inlet_mass_flow_kg_per_m_s=flow(0, 1),
@@ -780,9 +790,7 @@ def _newton_chord(
             previous = math.inf
             continue
         contracting = math.isfinite(theta) and theta < 1.0
-        if (contracting and theta / (1.0 - theta) * size < tol) or (
-            age == 1 and size < 0.1 * tol
-        ):
+        if (contracting and theta / (1.0 - theta) * size < tol) or (age == 1 and size < 0.1 * tol):
             report.converged = True
             return z, report
         if math.isfinite(theta) and theta > 0.5 and age > 2:

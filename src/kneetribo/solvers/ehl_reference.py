@@ -63,8 +63,10 @@ def f52_closed_form(film_parameter: float) -> float:
     """``F_{5/2}(lambda) = Gamma(7/2)/sqrt(2 pi) exp(-lambda²/4) D_{-7/2}(lambda)``.
 
     From ``integral_0^inf t^(nu-1) exp(-t²/2 - lambda t) dt = Gamma(nu) exp(lambda²/4)
-    D_{-nu}(lambda)`` (Gradshteyn & Ryzhik 3.462.1) with ``nu = 7/2``. Exact for every real
-    ``lambda``; beyond ``lambda = 38`` it is below the smallest double and returned as 0.
+    D_{-nu}(lambda)`` (Gradshteyn & Ryzhik 3.462.1) with ``nu = 7/2``. Exact in theory;
+    scipy's ``pbdv`` delivers ~1e-14 relative except near ``lambda = 5.7-6.2`` (up to 3.4e-9,
+    measured against a high-resolution quadrature). Beyond ``lambda = 38`` the value is below
+    the smallest double and returned as 0.
     """
     lam = float(film_parameter)
     if lam > 38.0:
