@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from kneetribo.errors import InputError
-from kneetribo.io.trc import atomic_write_text
+from kneetribo.io.atomic import atomic_write_text
 
 
 @dataclass(frozen=True)

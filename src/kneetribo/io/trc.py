@@ -21,7 +21,6 @@ References
 from __future__ import annotations
 
 import os
-import tempfile
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from kneetribo.errors import InputError
+from kneetribo.io.atomic import atomic_write_text
 
 #: Length units a TRC header may declare, and their size in metres.
 LENGTH_UNITS_M = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "meters": 1.0, "millimeters": 1e-3}
@@ -299,21 +299,3 @@ def write_trc(path: str | os.PathLike, markers: MarkerTrajectories, *, units: st
         body.append(f"{frame + 1}\t{markers.time_s[frame]:.6f}\t{text}")
     atomic_write_text(path, "\n".join(header + body) + "\n")
     return path
-
-
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and :func:`os.replace`.
-
-    A reader (or a rerun after an interruption) then never sees a half-written file.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise

@@ -41,9 +41,10 @@ from pathlib import Path
 import numpy as np
 
 from kneetribo.errors import InputError
+from kneetribo.io.atomic import atomic_write_text
 from kneetribo.io.external_loads import ExternalLoadsSpec, read_external_loads
 from kneetribo.io.sto import Table, read_sto, write_sto
-from kneetribo.io.trc import MarkerTrajectories, atomic_write_text, read_trc, write_trc
+from kneetribo.io.trc import MarkerTrajectories, read_trc, write_trc
 from kneetribo.msk import gait_cycles as gc
 from kneetribo.msk.cache import StepCache
 
