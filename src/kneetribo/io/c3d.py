@@ -10,15 +10,12 @@ the whole trial dropped with a warning that names them.
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import numpy as np
 
 from kneetribo.errors import InputError
-from kneetribo.io.trc import MarkerTrajectories
-
-_LENGTH_UNITS_TO_M = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
+from kneetribo.io.trc import LENGTH_UNITS_M, MarkerTrajectories, drop_empty_markers
 
 
 def read_c3d(path: str | Path) -> MarkerTrajectories:
@@ -45,32 +42,25 @@ def read_c3d(path: str | Path) -> MarkerTrajectories:
     point = c3d["parameters"]["POINT"]
     labels = [str(label).strip() for label in point["LABELS"]["value"]]
     unit = str(point["UNITS"]["value"][0]).strip().lower() if "UNITS" in point else "mm"
-    if unit not in _LENGTH_UNITS_TO_M:
+    if unit not in LENGTH_UNITS_M:
         raise InputError(f"{path}: POINT:UNITS is {unit!r}; expected one of mm, cm, m")
     rate = float(c3d["header"]["points"]["frame_rate"])
     if not rate > 0:
         raise InputError(f"{path}: the point frame rate is {rate}; expected > 0 Hz")
     points = np.asarray(c3d["data"]["points"], dtype=float)[:3]  # (3, n_markers, n_frames)
-    positions = np.transpose(points, (2, 1, 0)) * _LENGTH_UNITS_TO_M[unit]
+    positions = np.transpose(points, (2, 1, 0)) * LENGTH_UNITS_M[unit]
     residuals = np.asarray(c3d["data"]["meta_points"]["residuals"], dtype=float)[0].T
     gaps = (residuals < 0) | np.all(positions == 0.0, axis=2) | np.any(~np.isfinite(positions), 2)
     positions[gaps] = np.nan
     n_frames = positions.shape[0]
     first = int(c3d["header"]["points"]["first_frame"])
     time = (first + np.arange(n_frames)) / rate
-    empty = np.all(gaps, axis=0)
-    dropped = tuple(name for name, is_empty in zip(labels, empty, strict=True) if is_empty)
-    if dropped:
-        warnings.warn(
-            f"{path}: markers empty for the whole trial, dropped: {', '.join(dropped)}",
-            stacklevel=2,
-        )
-    keep = ~empty
+    positions, names, dropped = drop_empty_markers(path, positions, labels)
     return MarkerTrajectories(
         path=path,
         time_s=time,
-        positions_m=positions[:, keep, :],
-        marker_names=tuple(name for name, k in zip(labels, keep, strict=True) if k),
+        positions_m=positions,
+        marker_names=tuple(names),
         rate_hz=rate,
         source_units=unit,
         dropped_markers=dropped,

@@ -113,6 +113,27 @@ class MarkerTrajectories:
         )
 
 
+def drop_empty_markers(
+    path: Path, positions: np.ndarray, names: list[str] | tuple[str, ...]
+) -> tuple[np.ndarray, list[str], tuple[str, ...]]:
+    """Remove markers that are gaps (NaN) in every frame, with a warning naming them.
+
+    Returns the kept positions, the kept names and the dropped names.
+    """
+    empty = np.all(np.isnan(positions[:, :, 0]), axis=0)
+    if not np.any(empty):
+        return positions, list(names), ()
+    dropped = tuple(name for name, e in zip(names, empty, strict=True) if e)
+    warnings.warn(
+        f"{path.name}: dropped {len(dropped)} marker(s) empty for the whole trial: "
+        + ", ".join(dropped),
+        UserWarning,
+        stacklevel=3,
+    )
+    kept = [name for name, e in zip(names, empty, strict=True) if not e]
+    return positions[:, ~empty, :], kept, dropped
+
+
 def _error(path: Path, line: int, message: str) -> InputError:
     return InputError(f"{path}:{line}: {message}")
 
@@ -233,17 +254,7 @@ def read_trc(
 
     dropped: tuple[str, ...] = ()
     if drop_empty:
-        empty = np.all(np.isnan(positions[:, :, 0]), axis=0)
-        if np.any(empty):
-            dropped = tuple(name for name, e in zip(names, empty, strict=True) if e)
-            warnings.warn(
-                f"{path.name}: dropped {len(dropped)} marker(s) empty for the whole trial: "
-                + ", ".join(dropped),
-                UserWarning,
-                stacklevel=2,
-            )
-            positions = positions[:, ~empty, :]
-            names = [name for name, e in zip(names, empty, strict=True) if not e]
+        positions, names, dropped = drop_empty_markers(path, positions, names)
     return MarkerTrajectories(
         path=path,
         time_s=time_s,

@@ -10,6 +10,8 @@ import xarray as xr
 from click.testing import CliRunner
 
 from kneetribo.cli.main import cli
+from kneetribo.examples import CompartmentCycle
+from kneetribo.io.contact_inputs import write_compartment_cycle
 from kneetribo.physics.hertz import hertz_line_contact
 
 STEADY = [
@@ -62,16 +64,12 @@ def test_steady_bad_options_exit_2_with_one_line(extra, expected):
     assert len(result.output.strip().splitlines()) == 1
 
 
-def _write_csv(path, time, load, u_fem, u_tib):
-    rows = np.column_stack([time, load, u_fem, u_tib])
-    np.savetxt(path, rows, delimiter=",", header="time_s,load_N,u_fem_m_per_s,u_tib_m_per_s",
-               comments="")  # fmt: skip
-
-
 def test_transient_writes_dataset_with_units_and_figure(tmp_path):
     time = np.linspace(0.0, 0.02, 5)
     csv = tmp_path / "in.csv"
-    _write_csv(csv, time, np.full(5, 1500.0), np.full(5, 0.06), np.full(5, 0.02))
+    write_compartment_cycle(
+        csv, CompartmentCycle(time, np.full(5, 1500.0), np.full(5, 0.06), np.full(5, 0.02))
+    )
     out = tmp_path / "run.nc"
     result = CliRunner().invoke(
         cli, ["ehl", "transient", str(csv), "--min-steps", "20", "--out", str(out), "--no-progress"]
