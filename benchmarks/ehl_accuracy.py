@@ -47,6 +47,10 @@ def load_for(moes_load: float, speed: float = SPEED) -> float:
     return moes_load * math.sqrt(two_u) * E_REDUCED * R
 
 
+#: Cavitation model of every solve (``--cavitation``; default: SolverSettings' default).
+CAVITATION: dict = {}
+
+
 def solve(moes_load: float, nodes: int, **settings) -> dict:
     from kneetribo.errors import ConvergenceError
     from kneetribo.solvers.ehl_line import LineContact, SolverSettings, solve_steady
@@ -55,7 +59,9 @@ def solve(moes_load: float, nodes: int, **settings) -> dict:
     w = load_for(moes_load)
     start = time.perf_counter()
     try:
-        sol = solve_steady(contact, w, SPEED, SolverSettings(nodes=nodes, **settings))
+        sol = solve_steady(
+            contact, w, SPEED, SolverSettings(nodes=nodes, **settings, **CAVITATION)
+        )
     except ConvergenceError as exc:
         return {
             "converged": False,
@@ -122,7 +128,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--nodes", type=int, nargs="*", default=[201])
     parser.add_argument("--reference-nodes", type=int, nargs="*", default=[401, 801, 1601])
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--cavitation", choices=("jfo", "penalty"), default=None)
     args = parser.parse_args(argv)
+    if args.cavitation is not None:
+        CAVITATION["cavitation"] = args.cavitation
     from kneetribo.physics import greenwood_tripp
 
     greenwood_tripp.f52(1.0)

@@ -123,14 +123,15 @@ _layer_thickness_option = click.option(
 )
 
 
+_CAVITATION_CHOICES = ("jfo", "penalty")  # kneetribo.solvers.ehl_line.CAVITATION_MODELS
+
 _cavitation_option = click.option(
     "--cavitation",
-    type=click.Choice(["penalty", "jfo"]),
-    default="penalty",
-    show_default=True,
-    help="cavitation model: the penalty on negative pressure (Wu 1986; Reynolds outlet, "
-    "not mass conserving) or the mass-conserving JFO / Elrod–Adams film content "
-    "(experimental; docs/solver.md)",
+    type=click.Choice(_CAVITATION_CHOICES),
+    default=None,
+    help="cavitation model: the mass-conserving JFO / Elrod–Adams film content, or the "
+    "penalty on negative pressure (Wu 1986; Reynolds outlet, not mass conserving) "
+    "[default: jfo (SolverSettings), or [solver] cavitation of --study; docs/solver.md]",
 )
 
 
@@ -243,7 +244,7 @@ def steady(
         settings = replace(
             STEADY_DEFAULT_SETTINGS,
             nodes=nodes,
-            cavitation=cavitation,
+            cavitation=cavitation or study.config.solver.cavitation,
             grid=grid or STEADY_DEFAULT_SETTINGS.grid,
         )
         sol = solve_steady(contact, load_per_length, entrainment, settings)
@@ -390,7 +391,7 @@ def transient(
     stage = _with_start_and_domain(stage, initial_separation, domain_half_width)
     # the flags override the study's solver settings only where given
     changes = {"grid": grid} if grid is not None else {}
-    if cavitation != "penalty":
+    if cavitation is not None:
         changes["cavitation"] = cavitation
     if changes:
         from dataclasses import replace

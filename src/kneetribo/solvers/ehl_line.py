@@ -180,12 +180,14 @@ class SolverSettings:
         the film is thick, a tight domain, hence a finer grid, where it is thin). The
         transient solver ignores it (its domain must hold either inlet over a cycle).
     cavitation : str
-        ``"penalty"`` (default; Wu 1986: ``P >= 0`` approximately, Reynolds/Swift–Stieber
-        outlet, not mass conserving) or ``"jfo"``: the mass-conserving
-        Jakobsson–Floberg–Olsson condition in the Elrod–Adams form, with a film content
-        ``theta`` per node as a second unknown (``P (1 - theta) = 0``, ``P >= 0``,
-        ``theta <= 1`` by a smoothed Fischer–Burmeister function; docs/solver.md). The
-        state vector is then ``(Q, theta, H0)`` (``2N + 1``). Ignored for a dry contact.
+        ``"jfo"`` (default): the mass-conserving Jakobsson–Floberg–Olsson condition in the
+        Elrod–Adams form, with a film content ``theta`` per node as a second unknown
+        (``P (1 - theta) = 0``, ``P >= 0``, ``theta <= 1`` by a smoothed
+        Fischer–Burmeister function; docs/solver.md); the state vector is then
+        ``(Q, theta, H0)`` (``2N + 1``). Or ``"penalty"`` (Wu 1986: ``P >= 0``
+        approximately, Reynolds/Swift–Stieber outlet, not mass conserving: it removes
+        fluid where the film ruptures and cannot reform a film with the right content).
+        Ignored for a dry contact.
     grid : str
         ``"core"`` (default): equal spacing over the contact core ``|X| <= 1.2`` (the
         largest load's Hertz zone and its inlet and outlet) with 70 % of the cells, the
@@ -209,7 +211,7 @@ class SolverSettings:
     max_newton_iterations: int = 80
     cavitation_penalty: float = 1e2
     adaptive_domain: bool = False
-    cavitation: str = "penalty"
+    cavitation: str = "jfo"
     grid: str = "core"
 
     def __post_init__(self) -> None:
@@ -755,10 +757,14 @@ class LineContactDiscretisation:
             return self.content(unknowns) * self.film(unknowns)
         return self.film(unknowns)
 
-    def state(self, pressure: np.ndarray, separation: float) -> np.ndarray:
-        """Unknowns from ``Q`` and ``H0`` (full film, ``theta = 1``, with JFO)."""
+    def state(
+        self, pressure: np.ndarray, separation: float, content: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Unknowns from ``Q`` and ``H0`` (with JFO and ``content`` None a full film,
+        ``theta = 1``)."""
         if self.jfo:
-            return np.concatenate([pressure, np.ones(self.n), [separation]])
+            theta = np.ones(self.n) if content is None else content
+            return np.concatenate([pressure, theta, [separation]])
         return np.append(pressure, separation)
 
     def asperity(self, film: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1696,8 +1702,8 @@ def _continue_in_speed(
 def _sequenced(disc: LineContactDiscretisation) -> bool:
     """Whether a cold steady solve on ``disc`` starts from a coarser grid (grid sequencing).
 
-    The graded grid with penalty cavitation, half-space (or rigid) elasticity and a
-    lubricated contact, when the coarser grid has at least :data:`GRID_SEQUENCE_MIN_NODES`
+    The graded grid with half-space (or rigid) elasticity and a lubricated contact, either
+    cavitation model, when the coarser grid has at least :data:`GRID_SEQUENCE_MIN_NODES`
     nodes. The uniform grid is not sequenced (its coarse grids cannot resolve the thin films
     that its fine grids do, and its results stay as they were), nor the transient's core
     grid (not checked).
@@ -1705,7 +1711,6 @@ def _sequenced(disc: LineContactDiscretisation) -> bool:
     contact = disc.contact
     return (
         disc.settings.grid == "graded"
-        and not disc.jfo
         and contact.lubricated
         and contact.elasticity == "half-space"
         and (disc.n - 1) // 2 + 1 >= GRID_SEQUENCE_MIN_NODES
@@ -1720,15 +1725,16 @@ def _transfer_from_coarse(
 ) -> np.ndarray:
     """Start on ``disc`` from a solution on the ``coarse`` grid of the same domain and scales.
 
-    The total pressure ``Q`` is interpolated linearly and ``H0`` kept (the kernel datum does
-    not depend on the grid). Where that leaves the fine film thinner than
+    The total pressure ``Q`` (and with JFO the film content ``theta``) is interpolated
+    linearly and ``H0`` kept (the kernel datum does not depend on the grid). Where that leaves the fine film thinner than
     :data:`GRID_SEQUENCE_FILM_FRACTION` of the coarse minimum film somewhere in the loaded
     zone (thin films: the film is far more sensitive to ``Q`` than ``Q``'s grid error), ``Q``
     on the loaded nodes and ``H0`` are corrected so that the fine film equals the linearly
     interpolated coarse film there and the load is carried: one dense solve.
     """
     q = np.interp(disc.x, coarse.x, z_coarse[: coarse.n])
-    z = disc.state(q, float(z_coarse[-1]))
+    theta = np.interp(disc.x, coarse.x, coarse.content(z_coarse))
+    z = disc.state(q, float(z_coarse[-1]), theta)
     film_coarse = coarse.film(z_coarse)
     loaded = q > LOADED_ZONE_FRACTION * float(np.max(q))
     loaded[[0, -1]] = False
@@ -1745,7 +1751,7 @@ def _transfer_from_coarse(
     correction = np.linalg.solve(system, rhs)
     q = q.copy()
     q[idx] += correction[:m]
-    return disc.state(q, float(z_coarse[-1]) + float(correction[m]))
+    return disc.state(q, float(z_coarse[-1]) + float(correction[m]), theta)
 
 
 def _sequenced_start(

@@ -80,6 +80,12 @@ AUTOMATIC_SEPARATION_SIGMA_MULTIPLE = 3.0
 #: The automatic separation uses at least this fraction of the largest load of the run (a
 #: first sample of ~0 N would otherwise give a film of ~0 or, by Moes, of ~infinity).
 AUTOMATIC_SEPARATION_LOAD_FLOOR_FRACTION = 1e-2
+#: Start from a separation with JFO cavitation on a rough contact: the asperities already
+#: touching carry ``Q = P_a(H(Q))`` (zero fluid pressure, which the complementarity rows
+#: need: ``Q = 0`` would leave ``P = -P_a < 0``, and Newton then failed at every step size
+#: on the first step). Newton iterations of that fixed point, and its relative tolerance.
+SEPARATION_ASPERITY_ITERATIONS = 20
+SEPARATION_ASPERITY_TOLERANCE = 1e-12
 
 
 class RunStatus(enum.StrEnum):
@@ -251,7 +257,29 @@ class TransientStepper:
         )
 
     def _separation_state(self, separation_m: float) -> np.ndarray:
-        return self.disc.state(np.zeros(self.disc.n), separation_m / self.disc.scales.film_m)
+        """The state at rest at a separation: zero fluid pressure, a full film.
+
+        The total pressure is zero, except with JFO cavitation on a rough contact, where it
+        is the asperity pressure of the gap it deforms, ``Q = P_a(H0 + X²/2 + K Q)``
+        (Newton, :data:`SEPARATION_ASPERITY_ITERATIONS`; zero where the asperities do not
+        touch), so that the fluid pressure ``P = Q - P_a`` is zero as the complementarity
+        rows need. The penalty model starts from ``Q = 0`` (unchanged, bitwise).
+        """
+        disc = self.disc
+        h0 = separation_m / disc.scales.film_m
+        q = np.zeros(disc.n)
+        if disc.jfo and disc.asperity_scale > 0.0:
+            for _ in range(SEPARATION_ASPERITY_ITERATIONS):
+                pa, dpa = disc.asperity(h0 + disc.rigid_gap + disc.kernel @ q)
+                change = np.linalg.solve(
+                    np.eye(disc.n) - dpa[:, None] * disc.kernel, pa - q
+                )
+                q += change
+                if np.max(np.abs(change)) <= SEPARATION_ASPERITY_TOLERANCE * max(
+                    float(np.max(np.abs(q))), _ehl.CORRECTION_NORM_FLOOR
+                ):
+                    break
+        return disc.state(q, h0)
 
     def _initial_history(self) -> _History:
         z, imposed, message = self._initial_state()

@@ -198,8 +198,8 @@ class SolverConfig(_Strict):
     newton_tolerance: float = _from_set(NUMERICS, "newton_tolerance", ge=1e-14, lt=1e-2)
     minimum_load_N: float = _from_set(NUMERICS, "minimum_load_N", gt=0, lt=1e4)
     kinematics_cutoff_hz: float = _from_set(NUMERICS, "kinematics_cutoff_hz", gt=0.5, lt=100)
-    #: "penalty" (default) or "jfo" (mass-conserving Elrod-Adams cavitation, experimental,
-    #: ~5x slower on the gait example; kneetribo.solvers.ehl_line.SolverSettings.cavitation).
+    #: "jfo" (default: mass-conserving Elrod-Adams cavitation) or "penalty" (Reynolds
+    #: outlet, not mass conserving; kneetribo.solvers.ehl_line.SolverSettings.cavitation).
     #: "core" (default: uniform over the contact zone, stretched outside), "uniform" or
     #: "graded" (kneetribo.solvers.ehl_line.SolverSettings.grid; docs/solver.md).
     grid: Literal["core", "uniform", "graded"] = Field(

@@ -62,7 +62,9 @@ def _solve_on_grids(contact, w, u, grids, domain=(-4.0, 4.0)):
         start = None
         if guess is not None:
             x = np.linspace(domain[0], domain[1], n)
-            start = np.append(np.interp(x, guess[0], guess[1][:-1]), guess[1][-1])
+            x_coarse, z_coarse = guess  # (Q, H0), or (Q, theta, H0) with JFO: Q and H0
+            q = np.interp(x, x_coarse, z_coarse[: x_coarse.size])
+            start = np.append(q, z_coarse[-1])
         sol = solve_steady(contact, w, u, settings, initial_unknowns=start)
         out.append(sol)
         guess = (np.linspace(domain[0], domain[1], n), sol.unknowns)

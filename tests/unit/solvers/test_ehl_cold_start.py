@@ -15,6 +15,9 @@ import pytest
 from kneetribo.solvers import ehl_line as E
 
 R, E_REDUCED, ETA, SPEED = 0.1102, 1.669e9, 0.1, 0.05
+#: The default steady settings with the penalty cavitation (the solutions pinned below are
+#: the penalty's; JFO has been the default since)
+PENALTY = replace(E.STEADY_DEFAULT_SETTINGS, cavitation="penalty")
 
 #: Central film [m] and p_max [Pa] of the cold solve at STEADY_DEFAULT_SETTINGS, smooth knee
 #: pair, u = 0.05 m/s, w from M, computed before the balance was added (8-13 iterations).
@@ -33,7 +36,7 @@ def _load_for(moes_load: float) -> float:
 
 @pytest.mark.parametrize("moes_load", sorted(BEFORE))
 def test_cold_steady_solve_takes_at_most_ten_iterations_and_the_same_solution(moes_load):
-    sol = E.solve_steady(E.LineContact(R, E_REDUCED, ETA), _load_for(moes_load), SPEED)
+    sol = E.solve_steady(E.LineContact(R, E_REDUCED, ETA), _load_for(moes_load), SPEED, PENALTY)
     assert sol.settings.nodes == 201 and sol.settings.grid == "graded"
     assert sol.newton.iterations <= 10
     central, p_max = BEFORE[moes_load]
@@ -41,9 +44,28 @@ def test_cold_steady_solve_takes_at_most_ten_iterations_and_the_same_solution(mo
     assert sol.summary.max_total_pressure_Pa == pytest.approx(p_max, rel=1e-6)
 
 
+#: JFO (the default) against the penalty's solutions above: central film and p_max, relative.
+#: Measured at M = 1: film +0.79 %, p_max -2.1 % (JFO is the closer to the grid-converged
+#: solution there: the penalty's 201-node p_max is +2.3 % from it, docs/solver.md);
+#: M = 10: -2.4e-4; M >= 100 within 1e-4. The models differ only at the outlet (the
+#: rupture), which matters where the film is thick.
+JFO_AGAINST_PENALTY = {1.0: 0.025, 10.0: 5e-4, 100.0: 1e-4, 1000.0: 1e-4, 10000.0: 1e-4}
+
+
+@pytest.mark.parametrize("moes_load", sorted(BEFORE))
+def test_jfo_cold_steady_solve_takes_at_most_ten_iterations(moes_load):
+    sol = E.solve_steady(E.LineContact(R, E_REDUCED, ETA), _load_for(moes_load), SPEED)
+    assert sol.settings.cavitation == "jfo"
+    assert sol.newton.iterations <= 10
+    central, p_max = BEFORE[moes_load]
+    tolerance = JFO_AGAINST_PENALTY[moes_load]
+    assert sol.summary.central_film_thickness_m == pytest.approx(central, rel=tolerance)
+    assert sol.summary.max_total_pressure_Pa == pytest.approx(p_max, rel=tolerance)
+
+
 def test_balance_of_the_cavitated_nodes_leaves_a_converged_state_alone():
     contact = E.LineContact(R, E_REDUCED, ETA)
-    sol = E.solve_steady(contact, _load_for(100.0), SPEED)
+    sol = E.solve_steady(contact, _load_for(100.0), SPEED, PENALTY)
     disc = E._discretise(contact, sol.settings, _load_for(100.0), SPEED)
     cond = E._Conditions(entrainment=1.0, load=math.pi / 2)
     z = sol.unknowns
@@ -80,17 +102,24 @@ def test_rough_cold_solve_needs_no_continuation(rough_contact, moes_load, speed)
 
 
 @pytest.mark.parametrize(
-    ("contact_name", "moes_load", "fine_bound"),
-    [("smooth_contact", 26.0, 5), ("smooth_contact", 10000.0, 9), ("rough_contact", 100.0, 10)],
+    ("contact_name", "moes_load", "fine_bound", "cavitation", "agreement"),
+    [
+        ("smooth_contact", 26.0, 5, "penalty", 1e-10),
+        ("smooth_contact", 10000.0, 9, "penalty", 1e-10),
+        ("rough_contact", 100.0, 10, "penalty", 1e-10),
+        ("smooth_contact", 26.0, 6, "jfo", 1e-8),
+        ("rough_contact", 100.0, 10, "jfo", 1e-8),
+    ],
 )
 def test_grid_sequencing_gives_the_plain_cold_solution(
-    request, monkeypatch, contact_name, moes_load, fine_bound
+    request, monkeypatch, contact_name, moes_load, fine_bound, cavitation, agreement
 ):
     # 801 nodes: started from the 401-node graded grid (itself from 201); the converged
     # discrete solution does not depend on the start. Measured fine-grid iterations: 3, 7
-    # and 8 (the plain cold solve: 12, 7 and 14)
+    # and 8 (the plain cold solve: 12, 7 and 14); JFO: 6 and ?. Agreement: the penalty's two
+    # solutions agree to ~1e-12; JFO's stop (mass residual and a 1e-9 correction) to 2e-9.
     contact = request.getfixturevalue(contact_name)
-    settings = replace(E.STEADY_DEFAULT_SETTINGS, nodes=801)
+    settings = replace(E.STEADY_DEFAULT_SETTINGS, nodes=801, cavitation=cavitation)
     w = _load_for(moes_load)
     seq = E.solve_steady(contact, w, SPEED, settings)
     assert seq.newton.coarse_iterations > 0
@@ -98,10 +127,12 @@ def test_grid_sequencing_gives_the_plain_cold_solution(
     monkeypatch.setattr(E, "_sequenced", lambda disc: False)
     plain = E.solve_steady(contact, w, SPEED, settings)
     assert plain.newton.coarse_iterations == 0
-    q_seq, q_plain = seq.unknowns[:-1], plain.unknowns[:-1]
-    assert np.max(np.abs(q_seq - q_plain)) <= 1e-10 * np.max(q_plain)
+    q_seq, q_plain = seq.unknowns[: settings.nodes], plain.unknowns[: settings.nodes]
+    assert np.max(np.abs(q_seq - q_plain)) <= agreement * np.max(q_plain)
     for name in ("central_film_thickness_m", "min_film_thickness_m"):
-        assert getattr(seq.summary, name) == pytest.approx(getattr(plain.summary, name), rel=1e-10)
+        assert getattr(seq.summary, name) == pytest.approx(
+            getattr(plain.summary, name), rel=agreement
+        )
 
 
 def test_grid_sequencing_only_on_fine_graded_grids():

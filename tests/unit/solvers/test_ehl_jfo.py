@@ -26,8 +26,14 @@ def test_jfo_jacobian_matches_finite_differences(
     check_jacobian(disc, direction, 1)
 
 
-def test_penalty_is_the_default():
-    assert E.SolverSettings().cavitation == "penalty"
+def test_jfo_is_the_default_everywhere():
+    from kneetribo.cli.ehl import _CAVITATION_CHOICES
+    from kneetribo.study.config_models import SolverConfig
+
+    assert E.SolverSettings().cavitation == "jfo"
+    assert E.STEADY_DEFAULT_SETTINGS.cavitation == "jfo"
+    assert SolverConfig().cavitation == "jfo"
+    assert set(_CAVITATION_CHOICES) == set(E.CAVITATION_MODELS)
     with pytest.raises(ValueError):
         E.SolverSettings(cavitation="elrod")
 
