@@ -8,7 +8,8 @@ of a baseline git revision (``--baseline``, default the commit before the step-c
 its ``src`` is exported with ``git archive`` into a temporary directory). Run::
 
     KNEETRIBO_DATA=/work/shared/data python benchmarks/ehl_step_cost.py [--repeats 3]
-        [--baseline REV | --no-baseline] [--cycle-file PATH] [--json]
+        [--baseline REV | --no-baseline] [--cycle-file PATH] [--cavitation {penalty,jfo}]
+        [--json]
 
 Each timing is one child process per code version and repeat, the two versions alternating
 (a loaded, shared machine then slows both alike); the best of ``--repeats`` is reported.
@@ -17,6 +18,12 @@ table and runs each cycle once untimed before timing. The children also save the
 steps, and the parent reports how far this tree's results are from the baseline's: same
 number of accepted steps, bitwise equality of all fields, else max |dp|/p_max and
 max |dh|/h over the run.
+
+``--cavitation jfo`` times the mass-conserving cavitation (``SolverSettings(cavitation=
+"jfo")``, the stage's other settings unchanged) in both versions instead of the penalty;
+the agreement then also compares the film content (``max |dtheta|``). The DM cycle's chain
+takes its solver settings from the example study, so with ``jfo`` only the gait example is
+timed.
 """
 
 from __future__ import annotations
@@ -50,8 +57,10 @@ DEFAULT_CYCLE_FILE = str(
 )
 
 
-def _child(cycle_file: str | None, out: str) -> None:
+def _child(cycle_file: str | None, out: str, cavitation: str = "penalty") -> None:
     """Time each case once (after an untimed run) with the ``kneetribo`` on sys.path."""
+    import dataclasses
+
     import numpy as np
 
     from kneetribo.examples import gait_like_cycle
@@ -61,8 +70,11 @@ def _child(cycle_file: str | None, out: str) -> None:
     greenwood_tripp.f52(1.0)  # the table, outside the timings
     cases = {}
     stage, cycle = TriboContactStage(), gait_like_cycle()
+    if cavitation != "penalty":
+        solver = dataclasses.replace(stage.solver, cavitation=cavitation)
+        stage = dataclasses.replace(stage, solver=solver)
     cases["gait"] = lambda: stage.run(cycle, GAIT_CONTACT_LENGTH_M)
-    if cycle_file:
+    if cycle_file and cavitation == "penalty":
         from kneetribo.pipeline import KneeReactionCycle
         from kneetribo.study.config import example_study_path, load_study
 
@@ -84,13 +96,15 @@ def _child(cycle_file: str | None, out: str) -> None:
         arrays[f"{name}_iterations"] = sol.newton_iterations
         arrays[f"{name}_factorisations"] = sol.factorisations
         arrays[f"{name}_rejected"] = np.array(sol.rejected_steps)
+        if getattr(sol, "film_content", None) is not None:
+            arrays[f"{name}_content"] = sol.film_content
     np.savez(out, **arrays)
     print(json.dumps(timings))
 
 
-def _run_child(src: Path, cycle_file: str | None, out: Path) -> dict:
+def _run_child(src: Path, cycle_file: str | None, out: Path, cavitation: str) -> dict:
     env = dict(os.environ, PYTHONPATH=str(src), MPLBACKEND="Agg")
-    cmd = [sys.executable, __file__, "--child", "--out", str(out)]
+    cmd = [sys.executable, __file__, "--child", "--out", str(out), "--cavitation", cavitation]
     if cycle_file:
         cmd += ["--cycle-file", cycle_file]
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
@@ -106,6 +120,8 @@ def _agreement(baseline: Path, current: Path, name: str) -> dict:
         "steps": [int(a[f"{name}_time"].size), int(b[f"{name}_time"].size)],
         "rejected": [int(a[f"{name}_rejected"]), int(b[f"{name}_rejected"])],
     }
+    for key in ("iterations", "factorisations"):
+        report[key] = [int(np.sum(a[f"{name}_{key}"])), int(np.sum(b[f"{name}_{key}"]))]
     if report["steps"][0] != report["steps"][1]:
         return report
     report["bitwise"] = all(np.array_equal(a[k], b[k]) for k in keys)
@@ -114,6 +130,9 @@ def _agreement(baseline: Path, current: Path, name: str) -> dict:
     report["max_dp_over_pmax"] = float(np.max(np.abs(p - q)) / np.max(np.abs(p)))
     report["max_dh_over_h"] = float(np.max(np.abs(h - g) / h))
     report["max_dt_s"] = float(np.max(np.abs(a[f"{name}_time"] - b[f"{name}_time"])))
+    if f"{name}_content" in a.files and f"{name}_content" in b.files:
+        theta = np.abs(a[f"{name}_content"] - b[f"{name}_content"])
+        report["max_dtheta"] = float(np.max(theta))
     return report
 
 
@@ -123,15 +142,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--baseline", default=DEFAULT_BASELINE, help="git revision to compare")
     parser.add_argument("--no-baseline", action="store_true", help="time this tree only")
     parser.add_argument("--cycle-file", default=DEFAULT_CYCLE_FILE, help="stage-1 cycle .nc")
+    parser.add_argument(
+        "--cavitation",
+        choices=("penalty", "jfo"),
+        default="penalty",
+        help="cavitation model of both versions (jfo: the gait example only)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     cycle_file = args.cycle_file if args.cycle_file and Path(args.cycle_file).exists() else None
     if args.child:
-        _child(cycle_file, args.out)
+        _child(cycle_file, args.out, args.cavitation)
         return 0
-    if cycle_file is None:
+    if args.cavitation != "penalty":
+        cycle_file = None  # the study chain's settings are the study's
+    elif cycle_file is None:
         print(f"note: {args.cycle_file} not found: gait example only", file=sys.stderr)
 
     with tempfile.TemporaryDirectory(prefix="ehl_step_cost_") as tmp:
@@ -148,10 +175,10 @@ def main(argv: list[str] | None = None) -> int:
         best: dict[str, dict[str, float]] = {v: {} for v in versions}
         for _ in range(args.repeats):
             for version, src in versions.items():
-                timings = _run_child(src, cycle_file, tmp / f"{version}.npz")
+                timings = _run_child(src, cycle_file, tmp / f"{version}.npz", args.cavitation)
                 for name, seconds in timings.items():
                     best[version][name] = min(best[version].get(name, float("inf")), seconds)
-        out = {"repeats": args.repeats, "best_s": best}
+        out = {"repeats": args.repeats, "cavitation": args.cavitation, "best_s": best}
         if "baseline" in versions:
             out["baseline"] = args.baseline
             out["speedup"] = {
@@ -179,8 +206,19 @@ def main(argv: list[str] | None = None) -> int:
                     f"  max|dp|/pmax {agree['max_dp_over_pmax']:.2e}"
                     f"  max|dh|/h {agree['max_dh_over_h']:.2e}"
                 )
+                if "max_dtheta" in agree and not agree["bitwise"]:
+                    line += f"  max|dtheta| {agree['max_dtheta']:.2e}"
+            if "iterations" in agree:
+                line += (
+                    f"  iterations {agree['iterations'][0]}/{agree['iterations'][1]}"
+                    f"  factorisations {agree['factorisations'][0]}/"
+                    f"{agree['factorisations'][1]}"
+                )
         print(line)
-    print(f"(best of {args.repeats}, one child process per version and repeat, alternating)")
+    print(
+        f"(cavitation {args.cavitation}; best of {args.repeats}, one child process per "
+        "version and repeat, alternating)"
+    )
     return 0
 
 

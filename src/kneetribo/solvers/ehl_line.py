@@ -441,6 +441,84 @@ GRID_SEQUENCE_MIN_NODES = 201
 GRID_SEQUENCE_FILM_FRACTION = 0.5
 
 
+@dataclass(frozen=True)
+class _JfoJacobian:
+    """The JFO Jacobian (2N+1, unknowns ``(Q, theta, H0)``) as the parts of its structure.
+
+    What :meth:`_Factorisation.factorise_jfo` uses, without the dense (2N+1)² matrix
+    (:meth:`full` assembles it, :meth:`from_full` takes it apart again, to the bit).
+
+    Attributes
+    ----------
+    top : numpy.ndarray
+        (N+1)×(N+1): the N Reynolds rows and the load row on ``(Q, H0)`` (laid out as the
+        penalty's Jacobian).
+    theta : dict[int, numpy.ndarray]
+        The Reynolds rows' banded theta block ``T[i, i + o] = theta[o][i]`` (the nonzero
+        bands of :data:`JFO_SCHUR_THETA_OFFSETS`; entries pointing outside the grid 0).
+    pivot_q, pivot_theta : numpy.ndarray
+        The complementarity rows' diagonals on ``Q`` (``a``) and on ``theta`` (``d``).
+    asperity_slope : numpy.ndarray
+        ``g = phi_P P_a'``: row ``N + i`` is ``-g_i K_ij`` off the diagonal on ``Q`` and
+        ``-g_i`` on ``H0``.
+    kernel : numpy.ndarray
+        ``K`` (the discretisation's, not a copy).
+    """
+
+    top: np.ndarray
+    theta: dict[int, np.ndarray]
+    pivot_q: np.ndarray
+    pivot_theta: np.ndarray
+    asperity_slope: np.ndarray
+    kernel: np.ndarray
+
+    def full(self) -> np.ndarray:
+        """The dense (2N+1)×(2N+1) Jacobian."""
+        top, n = self.top, self.top.shape[0] - 1
+        size = 2 * n + 1
+        jac = np.zeros((size, size))
+        jac[:n, :n] = top[:n, :n]
+        jac[:n, -1] = top[:n, -1]
+        jac[-1, :n] = top[-1, :n]
+        jac[-1, -1] = top[-1, -1]
+        flat = jac.reshape(-1)
+        for o, band in self.theta.items():  # the block's entries (i, n + i + o)
+            lo, hi = max(0, -o), n - max(0, o)
+            flat[lo * (size + 1) + n + o :: size + 1][: hi - lo] += band[lo:hi]
+        idx = np.arange(n)
+        np.multiply(-self.asperity_slope[:, None], self.kernel, out=jac[n : 2 * n, :n])
+        jac[n + idx, idx] = self.pivot_q
+        jac[n + idx, n + idx] = self.pivot_theta
+        jac[n : 2 * n, -1] = -self.asperity_slope
+        return jac
+
+    @classmethod
+    def from_full(cls, jac: np.ndarray, kernel: np.ndarray) -> _JfoJacobian:
+        """The parts of a dense JFO Jacobian (:meth:`full`'s inverse)."""
+        n = (jac.shape[0] - 1) // 2
+        top = np.empty((n + 1, n + 1))
+        top[:n, :n] = jac[:n, :n]
+        top[:n, n] = jac[:n, -1]
+        top[n, :n] = jac[-1, :n]
+        top[n, n] = jac[-1, -1]
+        theta = {}
+        for o in JFO_SCHUR_THETA_OFFSETS:
+            band = np.zeros(n)
+            lo, hi = max(0, -o), n - max(0, o)
+            band[lo:hi] = np.diagonal(jac[:n, n : 2 * n], o)
+            if np.any(band):
+                theta[o] = band
+        idx = np.arange(n)
+        return cls(
+            top=top,
+            theta=theta,
+            pivot_q=jac[n + idx, idx],
+            pivot_theta=jac[n + idx, n + idx],
+            asperity_slope=-jac[n : 2 * n, -1],
+            kernel=kernel,
+        )
+
+
 class _Factorisation:
     """Row-equilibrated LU factors of a Jacobian, reused while the chord iteration contracts.
 
@@ -494,117 +572,144 @@ class _Factorisation:
         self.schur = None
 
     # -- JFO: the film content eliminated per node (a pivoted Schur complement) -----------
-    def factorise_jfo(self, jac: np.ndarray, n: int) -> None:
+    def factorise_jfo(self, parts: _JfoJacobian) -> None:
         """Factors of the JFO Jacobian (2N+1) through an N+1 Schur complement.
 
         Unknowns ``(Q, theta, H0)``; rows: N Reynolds rows, N complementarity rows
-        ``phi_i(P_i, 1 - theta_i)``, the load row. Row ``N + i`` has ``theta`` only on its
-        diagonal ``d_i``; on ``Q`` it has ``a_i = phi_P (1 - P_a'_i K_ii)`` on the diagonal
-        and ``-phi_P P_a'_i K_ij`` elsewhere, on ``H0`` ``-phi_P P_a'_i`` (both nothing
-        where ``phi_P P_a'_i = 0``). Per node one of ``theta_i`` (full-film side) and
-        ``Q_i`` (cavitated side: ``|d_i|`` below :data:`JFO_SCHUR_PIVOT_THRESHOLD` ``|a_i|``)
-        is eliminated with that row. The eliminated block (complementarity rows ×
-        eliminated columns) is block triangular: diagonal for the cavitated nodes without
-        asperity slope (``c0``), dense for those with (``c1``, LU-factored), diagonal
-        ``d_F`` for the full-film nodes with their ``Q_c`` couplings. The Schur complement
-        on the kept unknowns (``Q_F``, ``theta_c``, ``H0``: N + 1, the kept unknown of
-        node ``i`` at position ``i``) is factored as :meth:`factorise` does. This is
-        Gaussian elimination in another pivot order: the full solve's corrections to
-        round-off (``test_ehl_jfo.py``). ``jac`` is kept (used by the solve).
+        ``phi_i(P_i, 1 - theta_i)``, the load row (``parts``: :class:`_JfoJacobian`). Row
+        ``N + i`` has ``theta`` only on its diagonal ``d_i``; on ``Q`` it has ``a_i`` on the
+        diagonal and ``-g_i K_ij`` elsewhere, on ``H0`` ``-g_i`` (``g = phi_P P_a'``; the
+        row is diagonal where ``g_i = 0``). Per node one of ``theta_i`` (full-film side) and
+        ``Q_i`` (cavitated side: ``|d_i|`` below :data:`JFO_SCHUR_PIVOT_THRESHOLD`
+        ``|a_i|``) is eliminated with that row. The eliminated block D (complementarity rows
+        × eliminated columns) is block triangular: diagonal ``a`` for the cavitated nodes
+        without asperity slope (``c0``), dense for those with (``c1``, LU-factored),
+        diagonal ``d`` for the full-film nodes, whose rows with ``g != 0`` (``fg``) couple
+        to the cavitated ``Q``. With ``x_elim = y - Y x_kept`` (``y = D^-1 r``,
+        ``Y = D^-1`` (rows on the kept columns)) the Schur complement on the kept
+        unknowns (``Q_F``, ``theta_c``, ``H0``: N + 1, the kept unknown of node ``i`` at
+        position ``i``) is ``S = A_kept - A_elim Y``; ``Y`` is diagonal but for its
+        ``c1`` and ``fg`` rows, so ``S`` is the Reynolds/load block ``top`` with its columns
+        scaled, the banded theta block ``T`` with its columns scaled, and two products:
+        ``top[:, c1] Y_c1`` and ``T[:, fg] Y_fg`` (banded). Only those dense rows of ``Y``
+        are kept for the solve (:meth:`_solve_jfo`). ``S`` is factored as :meth:`factorise`
+        does. This is Gaussian elimination in another pivot order: the full solve's
+        corrections to round-off (``test_ehl_jfo.py``).
         """
-        idx = np.arange(n)
-        comp = jac[n : 2 * n]
-        a, d = comp[idx, idx], comp[idx, n + idx]
+        top, kernel = parts.top, parts.kernel
+        n = top.shape[0] - 1
+        a, d, g = parts.pivot_q, parts.pivot_theta, parts.asperity_slope
         cav = np.abs(d) < JFO_SCHUR_PIVOT_THRESHOLD * np.abs(a)
-        dense = comp[:, -1] != 0.0  # phi_P P_a' != 0: the row is dense in Q
-        c0, c1 = np.flatnonzero(cav & ~dense), np.flatnonzero(cav & dense)
-        full, cav_nodes = np.flatnonzero(~cav), np.flatnonzero(cav)
-        kept = np.append(np.where(cav, n + idx, idx), 2 * n)
-        reynolds_rows = jac[:n]
-        # the Reynolds rows' theta block is banded (upwind content, squeeze term)
-        bands = {}
-        for o in JFO_SCHUR_THETA_OFFSETS:
-            band = np.diagonal(reynolds_rows[:, n : 2 * n], o)
-            if np.any(band):
-                bands[o] = band.copy()
-        c1_lu = None
+        dense = g != 0.0  # the row is dense in Q (and has H0)
+        c0 = np.flatnonzero(cav & ~dense)
+        c1 = np.flatnonzero(cav & dense)
+        fg = np.flatnonzero(~cav & dense)
+        pivot = np.where(cav, a, d)  # D's diagonal
+        with np.errstate(divide="ignore", invalid="ignore"):  # the other side's pivot: unused
+            y_diag = np.where(cav, d / a, a / d)  # Y's diagonal (c0, full); 0 on c1
+            # S's columns: top's scaled by 1 (Q kept: full, H0), -d/a (c0), 0 (c1) ...
+            w_q = np.where(cav, -d / a, 1.0)
+            # ... T's by 1 (theta kept: cavitated), -a/d (full)
+            w_theta = np.where(cav, 1.0, -a / d)
+        y_diag[c1] = 0.0
+        w_q[c1] = 0.0
+        schur = top * np.append(w_q, 1.0)
+        flat = schur.reshape(-1)
+        for o, band in parts.theta.items():  # S[i, i + o] += T[i, i + o] w_theta[i + o]
+            lo, hi = max(0, -o), n - max(0, o)
+            flat[lo * (n + 2) + o :: n + 2][: hi - lo] += band[lo:hi] * w_theta[lo + o : hi + o]
+        y_c1 = y_fg = k_c1 = k_fg = c1_lu = None
         if c1.size:
-            c1_lu = _getrf(comp[np.ix_(c1, c1)])[:2]
+            # Y_c1 = C1^-1 B1: C1 the c1 rows on Q_c1; B1 their kept columns less the c0
+            # columns' elimination: -g (K w_q | 1), d on theta_c1
+            k_c1 = kernel[c1]
+            block = -g[c1, None] * k_c1.take(c1, axis=1)
+            block.flat[:: c1.size + 1] = a[c1]
+            c1_lu = _getrf(block, overwrite_a=True)[:2]
             if np.any(np.diag(c1_lu[0]) == 0.0):
                 raise np.linalg.LinAlgError("singular cavitated block of the JFO Jacobian")
-        g0 = d[c0] / a[c0]  # row j of D^-1 bottom_kept for a c0 node: g_j in column j
+            rows = np.empty((c1.size, n + 1), order="F")  # getrs works in place
+            np.multiply(k_c1, w_q, out=rows[:, :n])
+            rows[:, n] = 1.0
+            rows *= -g[c1, None]
+            rows[np.arange(c1.size), c1] = d[c1]
+            y_c1 = _getrs(*c1_lu, rows, overwrite_b=True)[0]
+            schur -= top.take(c1, axis=1) @ y_c1
+        if fg.size:
+            # Y_fg = (a e_i - g ((K w_q | 1) without K_ii - K[:, c1] Y_c1)) / d, less its
+            # diagonal a/d (in y_diag)
+            k_fg = kernel[fg]
+            rows = np.empty((fg.size, n + 1))
+            np.multiply(k_fg, w_q, out=rows[:, :n])
+            rows[np.arange(fg.size), fg] = 0.0
+            rows[:, n] = 1.0
+            if c1.size:
+                rows -= k_fg.take(c1, axis=1) @ y_c1
+            rows *= -(g[fg] / d[fg])[:, None]
+            y_fg = rows
+            for o, band in parts.theta.items():  # T[:, f] is band[f - o] at row f - o
+                inside = (fg - o >= 0) & (fg - o < n)
+                r = fg[inside] - o
+                schur[r] -= band[r, None] * y_fg[inside]
         self.schur = {
-            "n": n,
-            "jac": jac,
-            "kept": kept,
-            "elim": np.where(cav, idx, n + idx),
-            "c0": c0,
-            "c1": c1,
-            "full": full,
-            "cav_nodes": cav_nodes,
+            "parts": parts,
             "cav": cav,
-            "a_c0": a[c0],
+            "c0_mask": (cav & ~dense).astype(float),
+            "full_mask": (~cav).astype(float),
+            "c1": c1,
+            "fg": fg,
+            "pivot": pivot,
+            "y_diag": y_diag,
+            "g_c1": g[c1],
+            "g_over_d_fg": g[fg] / d[fg],
+            "k_c1": k_c1,
+            "k_fg": k_fg,
             "c1_lu": c1_lu,
-            "c1_c0": comp[c1].take(c0, axis=1),
-            "full_cav": comp[full].take(cav_nodes, axis=1),
-            "d_full": d[full],
-            "bands": bands,
-            "top_q": np.vstack([reynolds_rows.take(cav_nodes, axis=1), jac[-1, cav_nodes]]),
+            "y_c1": y_c1,
+            "y_fg": y_fg,
+            "kept": np.where(cav, n + np.arange(n), np.arange(n)),
+            "elim": np.where(cav, np.arange(n), n + np.arange(n)),
         }
-        sc = self.schur
-        # S = top_kept - top_elim Y, Y = D^-1 bottom_kept (the c0 rows of Y sparse)
-        schur = np.empty((n + 1, n + 1))
-        np.take(reynolds_rows, kept, axis=1, out=schur[:n])
-        schur[n] = jac[-1, kept]
-        schur[:, c0] -= sc["top_q"][:, np.searchsorted(cav_nodes, c0)] * g0
-        y_full = comp[full].take(kept, axis=1)
-        y_full[:, c0] -= sc["full_cav"][:, np.searchsorted(cav_nodes, c0)] * g0
-        if c1.size:
-            y_c1 = np.asfortranarray(comp[c1].take(kept, axis=1))  # getrs works in place
-            y_c1[:, c0] -= sc["c1_c0"] * g0
-            y_c1 = _getrs(*c1_lu, y_c1, overwrite_b=True)[0]
-            schur -= sc["top_q"][:, np.searchsorted(cav_nodes, c1)] @ y_c1
-            y_full -= sc["full_cav"][:, np.searchsorted(cav_nodes, c1)] @ y_c1
-        y_full /= sc["d_full"][:, None]
-        self._theta_product(y_full, schur)
         self._factorise(schur)
 
-    def _theta_product(self, y_full: np.ndarray, out: np.ndarray) -> None:
-        """``out[:N] -= T y`` with ``T`` the Reynolds rows' banded theta block and ``y``
-        zero but on the full-film nodes, where it is ``y_full``."""
-        s = self.schur
-        n, full = s["n"], s["full"]
-        for o, band in s["bands"].items():
-            # T[i, i + o] = band[min(i, i + o)]: column j = i + o feeds row j - o
-            cols = full[(full - o >= 0) & (full - o < n)]
-            rows = cols - o
-            y = y_full[np.searchsorted(full, cols)]
-            weight = band[np.minimum(rows, cols)]
-            out[rows] -= weight[(slice(None),) + (None,) * (y.ndim - 1)] * y
-
-    def _eliminated_solve(self, rhs: np.ndarray) -> np.ndarray:
-        """``D^-1 rhs`` (N), ``D`` the complementarity rows on the eliminated columns."""
-        s = self.schur
-        c0, c1, full = s["c0"], s["c1"], s["full"]
-        column = (slice(None),) + (None,) * (rhs.ndim - 1)  # a vector or columns
-        y = np.empty_like(rhs)
-        y[c0] = rhs[c0] / s["a_c0"][column]
-        if c1.size:
-            y[c1] = _getrs(*s["c1_lu"], rhs[c1] - s["c1_c0"] @ y[c0])[0]
-        y[full] = (rhs[full] - s["full_cav"] @ y[s["cav_nodes"]]) / s["d_full"][column]
-        return y
-
     def _solve_jfo(self, rhs: np.ndarray) -> np.ndarray:
+        """The solve with :meth:`factorise_jfo`'s factors: ``y = D^-1 r_c``, the Schur
+        system for the kept unknowns, ``x_elim = y - Y x_kept``."""
         s = self.schur
-        n, full, cav_nodes = s["n"], s["full"], s["cav_nodes"]
-        rhs_comp = rhs[n : 2 * n]
-        y = self._eliminated_solve(rhs_comp)
-        reduced = np.concatenate([rhs[:n], rhs[-1:]]) - s["top_q"] @ y[cav_nodes]
-        self._theta_product(y[full], reduced)
-        x = np.zeros(rhs.shape)
-        x[s["kept"]] = self._solve(reduced)
-        x[s["elim"]] = self._eliminated_solve(rhs_comp - s["jac"][n : 2 * n] @ x)
-        return x
+        parts = s["parts"]
+        top = parts.top
+        n = top.shape[0] - 1
+        vector = rhs.ndim == 1
+        rhs = rhs.reshape(rhs.shape[0], -1)
+        r_c = rhs[n : 2 * n]
+        y = r_c / s["pivot"][:, None]
+        q = np.zeros((n + 1, rhs.shape[1]))  # y on the cavitated nodes (eliminated Q), H0: 0
+        np.multiply(y, s["c0_mask"][:, None], out=q[:n])
+        c1, fg = s["c1"], s["fg"]
+        if c1.size:
+            rhs_c1 = r_c[c1] + s["g_c1"][:, None] * (s["k_c1"] @ q[:n])
+            y[c1] = q[c1] = _getrs(*s["c1_lu"], rhs_c1, overwrite_b=True)[0]
+        if fg.size:
+            y[fg] += s["g_over_d_fg"][:, None] * (s["k_fg"] @ q[:n])
+        t = y * s["full_mask"][:, None]  # the eliminated theta (full-film nodes)
+        reduced = np.empty((n + 1, rhs.shape[1]))
+        reduced[:n] = rhs[:n]
+        reduced[n] = rhs[-1]
+        reduced -= top @ q
+        for o, band in parts.theta.items():
+            lo, hi = max(0, -o), n - max(0, o)
+            reduced[lo:hi] -= band[lo:hi, None] * t[lo + o : hi + o]
+        kept = self._solve(reduced)
+        y -= s["y_diag"][:, None] * kept[:n]
+        if c1.size:
+            y[c1] -= s["y_c1"] @ kept
+        if fg.size:
+            y[fg] -= s["y_fg"] @ kept
+        x = np.empty(rhs.shape)
+        x[s["kept"]] = kept[:n]
+        x[s["elim"]] = y
+        x[-1] = kept[n]
+        return x[:, 0] if vector else x
 
 
 @dataclass(frozen=True)
@@ -689,10 +794,11 @@ class LineContactDiscretisation:
         )
         self._band_take = self._band_matrix.data.astype(np.intp)
         #: ... and each band's entries (rows ``lo:hi``) as flat strided views of the rows of
-        #: the Jacobian: ``(lo, hi, start)``, ``jac.ravel()[start::size+1][:hi-lo]`` being the
-        #: entries (i, i+o) of the top-left N×N block
+        #: the (N+1)-wide Reynolds/load block (the penalty's Jacobian, the JFO's
+        #: :attr:`_JfoJacobian.top`): ``(lo, hi, start)``, ``jac.ravel()[start::N+2][:hi-lo]``
+        #: being the entries (i, i+o) of its top-left N×N block
         self._band_diagonals = {
-            o: (max(0, -o), self.n - max(0, o), max(0, -o) * (self.size + 1) + o)
+            o: (max(0, -o), self.n - max(0, o), max(0, -o) * (self.n + 2) + o)
             for o in self._band_offsets
         }
         if self.nonuniform:  # trapezoid rule (the integral of the hat-function pressure)
@@ -822,22 +928,13 @@ class LineContactDiscretisation:
         return r, {"h": h, "p": p, "pa": pa, "dpa": dpa}
 
     def jacobian(self, fields: dict, cond: _Conditions) -> np.ndarray:
-        """Exact dense Jacobian (N+1)×(N+1) at the state whose ``fields`` are given."""
+        """Exact dense Jacobian (N+1)×(N+1) at the state whose ``fields`` are given
+        ((2N+1)×(2N+1) with JFO: :meth:`jfo_jacobian` assembled)."""
+        if self.jfo:
+            return self.jfo_jacobian(fields, cond).full()
         n = self.n
         jac = np.zeros((self.size, self.size))
-        dpa = fields["dpa"]
-        theta_bands = None
-        if self.jfo:
-            b, theta_bands = reynolds.jfo_cell_residual_bands(
-                fields["p"],
-                fields["h"],
-                fields["theta"],
-                self.spacing,
-                self.eps,
-                cond.entrainment,
-                cond.rate_coefficient,
-            )
-        elif self.contact.lubricated:
+        if self.contact.lubricated:
             b = reynolds.cell_residual_bands(
                 fields["p"],
                 fields["h"],
@@ -852,6 +949,50 @@ class LineContactDiscretisation:
             b = reynolds.ReynoldsBands(
                 p={-1: zeros, 0: np.ones(n), 1: zeros}, h={o: zeros for o in (-2, -1, 0, 1, 2)}
             )
+        self._reynolds_rows(b, fields["dpa"], jac)
+        return jac
+
+    def jfo_jacobian(self, fields: dict, cond: _Conditions) -> _JfoJacobian:
+        """The exact JFO Jacobian at the state whose ``fields`` are given, in its parts.
+
+        The Reynolds rows on theta are banded; the complementarity rows
+        ``phi(P_i, 1 - theta_i)`` have ``dP_i/dQ = e_i - P_a'_i K_i``,
+        ``dP_i/dH0 = -P_a'_i``.
+        """
+        n = self.n
+        dpa = fields["dpa"]
+        b, theta_bands = reynolds.jfo_cell_residual_bands(
+            fields["p"],
+            fields["h"],
+            fields["theta"],
+            self.spacing,
+            self.eps,
+            cond.entrainment,
+            cond.rate_coefficient,
+        )
+        top = np.zeros((n + 1, n + 1))
+        self._reynolds_rows(b, dpa, top)
+        theta = {}
+        for o, band in theta_bands.items():
+            lo, hi = max(0, -o), n - max(0, o)
+            if np.any(band[lo:hi]):
+                theta[o] = np.zeros(n)
+                theta[o][lo:hi] = band[lo:hi]
+        fb_p, fb_b = self._complementarity_slopes(fields)
+        slope = fb_p * dpa
+        return _JfoJacobian(
+            top=top,
+            theta=theta,
+            pivot_q=fb_p - slope * np.diagonal(self.kernel),
+            pivot_theta=-fb_b,
+            asperity_slope=slope,
+            kernel=self.kernel,
+        )
+
+    def _reynolds_rows(self, b: reynolds.ReynoldsBands, dpa: np.ndarray, jac: np.ndarray):
+        """Fill the Reynolds rows on ``(Q, H0)`` and the load row of the (N+1)-wide ``jac``
+        (zeros) from the bands ``b`` of ``d/dP``, ``d/dH``."""
+        n = self.n
         # M = J_H - J_P diag(P_a'): banded (column j of J_P scaled by P_a'_j), stacked (5, N)
         offsets = self._band_offsets
         stacked = np.empty((len(offsets), n))
@@ -872,25 +1013,12 @@ class LineContactDiscretisation:
         np.take(stacked.reshape(-1), self._band_take, out=banded.data)
         jac[:n, :n] = banded @ self.kernel
         flat = jac.reshape(-1)
-        stride = self.size + 1
+        stride = n + 2
         for o, band in b.p.items():
             lo, hi, start = self._band_diagonals[o]
             flat[start::stride][: hi - lo] += band[lo:hi]
         jac[:n, -1] = sum(m.values())  # row sums of M: dH/dH0 = 1
         jac[-1, :n] = self.load_weights
-        if theta_bands is not None:
-            # Reynolds rows on theta (banded); the complementarity rows
-            # phi(P_i, 1 - theta_i): dP_i/dQ = e_i - P_a'_i K_i, dP_i/dH0 = -P_a'_i
-            for o, band in theta_bands.items():  # the block's entries (i, n + i + o)
-                lo, hi, start = self._band_diagonals[o]
-                flat[start + n :: stride][: hi - lo] += band[lo:hi]
-            fb_p, fb_b = self._complementarity_slopes(fields)
-            comp = jac[n : 2 * n, :n]
-            comp[:] = -(fb_p * dpa)[:, None] * self.kernel
-            comp[np.arange(n), np.arange(n)] += fb_p
-            jac[n + np.arange(n), n + np.arange(n)] = -fb_b
-            jac[n : 2 * n, -1] = -fb_p * dpa
-        return jac
 
     def mass_residual_converged(self, residual: np.ndarray, fields: dict, cond: _Conditions):
         """JFO stop: the summed cell imbalances are below :data:`JFO_MASS_TOLERANCE` of the flows.
@@ -927,15 +1055,25 @@ class LineContactDiscretisation:
     def complementarity_rows(self, fields: dict, nodes: np.ndarray) -> np.ndarray:
         """The JFO Jacobian's complementarity rows of ``nodes`` (k × (2N+1)), as
         :meth:`jacobian` makes them."""
-        n = self.n
         fb_p, fb_b = self._complementarity_slopes(fields)
         fb_p, fb_b, dpa = fb_p[nodes], fb_b[nodes], fields["dpa"][nodes]
+        slope = fb_p * dpa
+        return self.complementarity_rows_of(
+            fb_p - slope * self.kernel[nodes, nodes], -fb_b, slope, nodes
+        )
+
+    def complementarity_rows_of(
+        self, pivot_q: np.ndarray, pivot_theta: np.ndarray, slope: np.ndarray, nodes: np.ndarray
+    ) -> np.ndarray:
+        """Complementarity rows (k × (2N+1)) of ``nodes`` from their diagonals on ``Q`` and
+        ``theta`` and their ``g = phi_P P_a'`` (as :class:`_JfoJacobian` has them)."""
+        n = self.n
         k = np.arange(nodes.size)
         rows = np.zeros((nodes.size, self.size))
-        rows[:, :n] = -(fb_p * dpa)[:, None] * self.kernel[nodes]
-        rows[k, nodes] += fb_p
-        rows[k, n + nodes] = -fb_b
-        rows[:, -1] = -fb_p * dpa
+        rows[:, :n] = -slope[:, None] * self.kernel[nodes]
+        rows[k, nodes] = pivot_q
+        rows[k, n + nodes] = pivot_theta
+        rows[:, -1] = -slope
         return rows
 
     # -- helpers -------------------------------------------------------------------------
@@ -1850,15 +1988,17 @@ def _solve_with_fresh_complementarity(
     correction is returned. Only the iteration matrix changes, not the residual or the stop.
     """
     n = disc.n
-    jac = factors.schur["jac"]
-    idx = np.arange(n)
-    a_ref, d_ref = jac[n + idx, idx], jac[n + idx, n + idx]
+    parts = factors.schur["parts"]
+    a_ref, d_ref = parts.pivot_q, parts.pivot_theta
     a_new, d_new = disc.complementarity_pivots(fields)
     changed = np.flatnonzero(np.abs(a_new - a_ref) + np.abs(d_new - d_ref) > JFO_ROW_UPDATE_CHANGE)
     x0 = factors.solve(r)
     if changed.size == 0 or changed.size > JFO_ROW_UPDATE_MAX:
         return x0
-    v = disc.complementarity_rows(fields, changed) - jac[n + changed]  # J_new = J + E v
+    stale = disc.complementarity_rows_of(
+        a_ref[changed], d_ref[changed], parts.asperity_slope[changed], changed
+    )
+    v = disc.complementarity_rows(fields, changed) - stale  # J_new = J + E v
     unit = np.zeros((disc.size, changed.size))
     unit[n + changed, np.arange(changed.size)] = 1.0
     w = factors.solve(unit)
@@ -1906,7 +2046,7 @@ def _newton_chord(
         if factors.lu is None:
             try:
                 if disc.jfo and JFO_SCHUR:
-                    factors.factorise_jfo(disc.jacobian(fields, cond), disc.n)
+                    factors.factorise_jfo(disc.jfo_jacobian(fields, cond))
                 else:
                     factors.factorise(disc.jacobian(fields, cond))
             except (ValueError, np.linalg.LinAlgError) as exc:

@@ -216,7 +216,7 @@ class TransientStepper:
         self.dt_min = self.dt_max * self.time_settings.min_step_fraction
         self.factors = _ehl._Factorisation()
         if isinstance(_factors, np.ndarray):  # JFO: the Jacobian of the Schur factors
-            self.factors.factorise_jfo(_factors, self.disc.n)
+            self.factors.factorise_jfo(_ehl._JfoJacobian.from_full(_factors, self.disc.kernel))
         elif _factors is not None:
             self.factors.lu, self.factors.row_scale = _factors
         self.history = _history if _history is not None else self._initial_history()
@@ -524,7 +524,7 @@ class TransientStepper:
             "factorisations": np.asarray(hist.factorisations),
         }
         if self.factors.schur is not None:  # factored again on restart: the same bits
-            arrays["jfo_jacobian"] = self.factors.schur["jac"]
+            arrays["jfo_jacobian"] = self.factors.schur["parts"].full()
         elif self.factors.lu is not None:
             arrays["lu"], arrays["pivots"] = self.factors.lu
             arrays["row_scale"] = self.factors.row_scale

@@ -191,7 +191,9 @@ def test_jfo_schur_solve_equals_the_full_solve(
     """The N+1 Schur complement of the film content gives the full 2N+1 solve to round-off:
     at the Jacobian test's random states (both sides of the Fischer–Burmeister corner at
     random) and at a converged steady state (sharp cavitation front, P_a' != 0 there when
-    rough)."""
+    rough), with nodes of every class of the elimination (cavitated without and with
+    asperity slope, full film with and without: c0, c1, full, fg), for one right-hand
+    side and several."""
     contact = rough_contact if rough else smooth_contact
     disc = E._discretise(
         contact, E.SolverSettings(nodes=61, cavitation="jfo"), knee.load_per_length_N_per_m, 0.05
@@ -210,16 +212,33 @@ def test_jfo_schur_solve_equals_the_full_solve(
         z[n : 2 * n] = 1.0 - 0.5 * rng.random(n)
         z[n : 2 * n][rng.random(n) < 0.3] = 1.0  # full-film nodes too
     r, fields = disc.residual(z, cond)
+    parts = disc.jfo_jacobian(fields, cond)
     jac = disc.jacobian(fields, cond)
+    np.testing.assert_array_equal(parts.full(), jac)
+    again = E._JfoJacobian.from_full(jac, disc.kernel)  # the checkpoint's round trip
+    for name in ("top", "pivot_q", "pivot_theta", "asperity_slope"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(parts, name))
+    assert again.theta.keys() == parts.theta.keys()
+    for o, band in parts.theta.items():
+        np.testing.assert_array_equal(again.theta[o], band)
     full, schur = E._Factorisation(), E._Factorisation()
     full.factorise(jac)
-    schur.factorise_jfo(jac, n)
-    cav = schur.schur["cav"]
+    schur.factorise_jfo(parts)
+    s = schur.schur
+    cav = s["cav"]
     assert 0 < cav.sum() < n  # both pivots in use
-    expected, got = full.solve(r), schur.solve(r)
-    scale = np.abs(expected[:n]).max(), np.abs(expected[n : 2 * n]).max(), abs(expected[-1])
-    for part, sc in zip((slice(0, n), slice(n, 2 * n), slice(2 * n, None)), scale, strict=True):
-        assert np.max(np.abs(got[part] - expected[part])) <= 1e-9 * sc
+    assert s["c0_mask"].sum() > 0
+    if rough:  # the dense rows: cavitated (c1) and full film (fg) with asperity slope
+        assert s["c1"].size > 0 and s["fg"].size > 0
+    rhs = np.column_stack([r, rng.standard_normal((r.size, 3))])
+    got_columns = schur.solve(rhs)
+    for k in range(rhs.shape[1]):
+        expected, got = full.solve(rhs[:, k]), schur.solve(rhs[:, k])
+        scale = np.abs(expected[:n]).max(), np.abs(expected[n : 2 * n]).max(), abs(expected[-1])
+        parts_of = (slice(0, n), slice(n, 2 * n), slice(2 * n, None))
+        for part, sc in zip(parts_of, scale, strict=True):
+            assert np.max(np.abs(got[part] - expected[part])) <= 1e-10 * sc
+            assert np.max(np.abs(got_columns[part, k] - expected[part])) <= 1e-10 * sc
 
 
 @pytest.mark.parametrize("rough", [False, True])
@@ -242,7 +261,7 @@ def test_jfo_chord_row_update_equals_the_updated_jacobian(
     _, fields = disc.residual(z, cond)
     jac = disc.jacobian(fields, cond)
     factors = E._Factorisation()
-    factors.factorise_jfo(jac, n)
+    factors.factorise_jfo(disc.jfo_jacobian(fields, cond))
     # a few nodes across the Fischer–Burmeister corner: full film where they were cavitated
     z2 = z.copy()
     pressurised = np.flatnonzero(fields["p"] > 0.05)
