@@ -302,19 +302,27 @@ def jfo_cell_residual_bands(
 ) -> tuple[ReynoldsBands, dict[int, np.ndarray]]:
     """Exact banded Jacobian of :func:`jfo_cell_residual`: ``(d/dP, d/dH)`` and ``d/dtheta``.
 
-    The Poiseuille part is :func:`cell_residual_bands` with no Couette term; the Couette
-    face partials of ``-U theta_up H_face`` and the squeeze term ``-dX a0 theta_i H_i`` are
-    added. Boundary rows: ``P = 0`` (``dR/dP = 1``).
+    The Poiseuille part is that of :func:`cell_residual_bands` (no Couette or penalty term;
+    its face partials summed with the Couette ones before the node bands are made, one
+    :func:`_face_bands` for ``d/dH``); the Couette face partials of ``-U theta_up H_face``
+    and the squeeze term ``-dX a0 theta_i H_i`` are added. Boundary rows: ``P = 0``
+    (``dR/dP = 1``).
     """
     n = film.size
     faces = n - 1
-    poiseuille = cell_residual_bands(pressure, film, spacing, eps, 0.0, 0.0, 0.0)
+    h3 = film**3  # per node, as in face_flux
+    h3_face = 0.5 * (h3[:-1] + h3[1:])
+    dp = (pressure[1:] - pressure[:-1]) / spacing
+    g = eps * h3_face / spacing  # dPhi_f/dP_{f+1} = g_f, dPhi_f/dP_f = -g_f
     u = entrainment
-    ch = np.zeros((faces, 4))  # dPhi_f/dH_{f+k}, column k+1
+    ch = np.zeros((faces, 4))  # dPhi_f/dH_{f+k}, column k+1: Poiseuille ...
+    h2 = 1.5 * eps * film**2
+    ch[:, 1] = h2[:-1] * dp
+    ch[:, 2] = h2[1:] * dp
     ct = np.zeros((faces, 4))  # dPhi_f/dtheta_{f+k}
     h_face = couette_face_film(film, u, spacing)
     r = _upwind_weight(spacing, u) if np.ndim(spacing) == 1 else 0.5
-    if u >= 0:
+    if u >= 0:  # ... and Couette
         up = content[:-1]
         ch[0, 1] -= u * up[0]
         ch[1:, 1] -= (1.0 + r) * u * up[1:]
@@ -326,10 +334,14 @@ def jfo_cell_residual_bands(
         ch[:-1, 2] -= (1.0 + r) * u * up[:-1]
         ch[:-1, 3] += r * u * up[:-1]
         ct[:, 2] = -u * h_face
-    couette_h, theta = _face_bands(ch, n), _face_bands(ct, n)
-    h = {o: poiseuille.h[o] + couette_h[o] for o in poiseuille.h}
+    h, theta = _face_bands(ch, n), _face_bands(ct, n)
     rows = slice(1, n - 1)
     volumes = cell_volumes(spacing)
     h[0][rows] -= volumes * film_rate_coefficient * content[rows]
     theta[0][rows] -= volumes * film_rate_coefficient * film[rows]
-    return ReynoldsBands(p=poiseuille.p, h=h), theta
+    p = {o: np.zeros(n) for o in (-1, 0, 1)}
+    p[0][:] = 1.0
+    p[-1][rows] = g[:-1]
+    p[1][rows] = g[1:]
+    p[0][rows] = -(g[1:] + g[:-1])
+    return ReynoldsBands(p=p, h=h), theta
