@@ -215,6 +215,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--speeds", type=float, nargs="*", default=SPEEDS)
     parser.add_argument("--nodes-sweep", type=int, nargs="*", default=None)
     parser.add_argument("--split", action="store_true", help="with --nodes-sweep: time split")
+    parser.add_argument(
+        "--cavitation", choices=("penalty", "jfo"), default=None, help="default: the default"
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     if args.nodes_sweep is not None:
@@ -248,13 +251,18 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     contact = contact_for(args.rough)
     settings = settings_for(args.nodes, args.uniform, args.fixed_domain)
+    if args.cavitation is not None:
+        settings = replace(settings, cavitation=args.cavitation)
     rows = [point(m, u, contact, settings) for m in args.moes for u in args.speeds]
     if args.json:
         print(json.dumps(rows))
         return 0
     grid = "graded" if settings.grid == "graded" else "uniform"
     domain = "[-4, 4]" if args.fixed_domain else "adaptive"
-    print(f"{'rough' if args.rough else 'smooth'}, {settings.nodes} nodes, {grid}, {domain}")
+    print(
+        f"{'rough' if args.rough else 'smooth'}, {settings.nodes} nodes, {grid}, {domain},"
+        f" {settings.cavitation} cavitation"
+    )
     print_map(rows, args.moes, args.speeds, args.rough)
     total = sum(r["wall_s"] for r in rows)
     print(f"total wall time {total:.1f} s")
