@@ -41,6 +41,7 @@ knee replacements. *Tribol. Int.* 156, 106809.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import warnings
 from collections.abc import Callable
@@ -400,6 +401,18 @@ GUESS_BALANCE_PASSES = 1
 #: film near the outlet end at M = 10000, 801 nodes: residual stuck at 0.5 for 25
 #: iterations). Nowhere in the cavitated zones of the 201-node map is it that large.
 BALANCE_CONDUCTANCE_LIMIT = 1.0
+#: Cold start of a rough JFO solve (:meth:`LineContactDiscretisation.mixed_guess`): the
+#: asperities carry the pressure where the gap exceeds the fluid film; nodes whose gap
+#: exceeds this many roughness RMS carry nothing (``F_{5/2}(6) ~ 1e-10``) ...
+MIXED_GUESS_FREE_GAP_SIGMAS = 6.0
+#: ... the Newton iterations of the mixed contact (each one dense solve on the loaded nodes,
+#: like a pass of the dry-contact active set; 3, 5 and 30 gave the same map within one
+#: iteration) and their film tolerance (relative) ...
+MIXED_GUESS_ITERATIONS = 5
+MIXED_GUESS_TOLERANCE = 1e-3
+#: ... and the largest factor by which one iteration changes an asperity node's pressure
+#: (the update is multiplicative there: ``Q`` stays positive).
+MIXED_GUESS_PRESSURE_FACTOR = math.exp(5.0)
 #: Steady solve: damped Newton iterations from the start before continuation takes over.
 STEADY_DIRECT_ITERATIONS = 25
 #: Continuation in entrainment speed (:func:`_continue_in_speed`): the first solve is at this
@@ -439,6 +452,13 @@ GRID_SEQUENCE_MIN_NODES = 201
 #: (M = 10000: negative films, Newton diverged); at small M the correction only adds
 #: noise (it made M = 1 slower), so it is used only where the plain transfer fails.
 GRID_SEQUENCE_FILM_FRACTION = 0.5
+
+
+@functools.lru_cache(maxsize=1)
+def _log_f52_grid() -> tuple[np.ndarray, np.ndarray]:
+    """``(lambda, log F_{5/2}(lambda))`` on the table's range, ``log F`` ascending."""
+    lam = np.linspace(greenwood_tripp.TABLE_LAMBDA_MIN, greenwood_tripp.TABLE_LAMBDA_MAX, 1101)
+    return lam[::-1].copy(), np.log(greenwood_tripp.f52(lam))[::-1].copy()
 
 
 class _Factorisation:
@@ -1010,6 +1030,88 @@ class LineContactDiscretisation:
                 break
         return self.hertz_guess(load, entrainment)
 
+    def asperity_film(self, pressure: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The film ``H`` with ``P_a(H) = pressure`` (> 0) and ``dP_a/dH`` there (rough only).
+
+        ``log F_{5/2}`` (monotone) interpolated inversely on the table's range, then two
+        Newton steps.
+        """
+        target = np.log(pressure / self.asperity_scale)
+        lam_grid, log_f = _log_f52_grid()
+        lam = np.interp(target, log_f, lam_grid)  # log_f ascending (lambda descending)
+        for _ in range(2):
+            f, df = greenwood_tripp.f52_with_derivative(lam)
+            lam = lam - (np.log(f) - target) * f / df
+        _, df = greenwood_tripp.f52_with_derivative(lam)
+        return lam * self.sigma, self.asperity_scale * df / self.sigma
+
+    def mixed_guess(self, load: float, entrainment: float) -> np.ndarray:
+        """Cold start of a rough solve: the dry contact with the asperity pressure included.
+
+        :meth:`contact_guess` lifts the dry contact by a film of at least
+        :data:`GUESS_FILM_SIGMA_MULTIPLE` roughness RMS, flat where it carries load, and
+        leaves ``Q = 0`` (so ``P = -P_a``) where the asperities touch outside it. Here the
+        total pressure carries the load with the film ``H_i = max(H_f, H_a(Q_i))`` on the
+        loaded nodes, ``H_f`` = :data:`GUESS_FILM_FACTOR` times Moes' central film (the
+        fluid's) and ``H_a(Q)`` the film at which the asperities alone carry ``Q``
+        (:meth:`asperity_film`): the fluid pressure ``P = Q - P_a(H)`` is ``>= 0`` where the
+        film is ``H_f`` and 0 elsewhere. Where the asperities carry most of the load (small
+        lambda) the film is theirs, within a few per cent of the converged one, instead of
+        the 2 sigma that Newton had to thin in 4-6 iterations (M = 10000 at 0.5 mm/s:
+        lambda 0.33). Nodes whose gap exceeds :data:`MIXED_GUESS_FREE_GAP_SIGMAS` RMS carry
+        nothing. Semismooth Newton from the dry contact's pressure,
+        :data:`MIXED_GUESS_ITERATIONS` dense solves on the loaded nodes at most; a smooth
+        contact gets :meth:`contact_guess`.
+        """
+        z = self.contact_guess(load, entrainment)
+        if self.asperity_scale == 0.0 or not self.contact.lubricated:
+            return z
+        n = self.n
+        film = max(
+            GUESS_FILM_FACTOR * moes_central_film_dimensionless(load, abs(entrainment), self.eps),
+            GUESS_FILM_FLOOR,
+        )
+        fluid_pressure = float(self.asperity(np.array([film]))[0][0])  # P_a at the fluid film
+        free_gap = MIXED_GUESS_FREE_GAP_SIGMAS * self.sigma
+        least = float(self.asperity(np.array([free_gap]))[0][0])
+        q = z[:n].copy()
+        h0 = float(z[-1])
+        for _ in range(MIXED_GUESS_ITERATIONS + 1):
+            gap = h0 + self.rigid_gap + self.kernel @ q
+            loaded = (q > least) | (gap < free_gap)
+            loaded[[0, -1]] = False
+            idx = np.flatnonzero(loaded)
+            q_a = np.maximum(q[idx], least)
+            film_a, slope = self.asperity_film(q_a)
+            fluid = q_a >= fluid_pressure
+            target = np.where(fluid, film, film_a)
+            residual = np.append(gap[idx] - target, self.load_weights @ q - load)
+            if (
+                np.max(np.abs(residual[:-1]) / target) < MIXED_GUESS_TOLERANCE
+                and abs(residual[-1]) < MIXED_GUESS_TOLERANCE * load
+            ):
+                break
+            if _ == MIXED_GUESS_ITERATIONS:
+                break
+            system = self.loaded_nodes_system(idx)
+            # d target/dQ = 1/P_a'(H_a) on the asperity nodes, 0 on the fluid ones
+            system[np.arange(idx.size), np.arange(idx.size)] -= np.where(fluid, 0.0, 1.0 / slope)
+            try:
+                step = np.linalg.solve(system, -residual)
+            except np.linalg.LinAlgError:
+                return z
+            factor = MIXED_GUESS_PRESSURE_FACTOR
+            change = np.clip(step[:-1] / q_a, -math.log(factor), math.log(factor))
+            new = np.where(fluid, q_a + step[:-1], q_a * np.exp(change))
+            # a fluid node whose pressure falls below P_a(H_f) becomes an asperity node
+            new = np.where(fluid & (new < fluid_pressure), 0.999 * fluid_pressure, new)
+            q = np.zeros(n)
+            q[idx] = np.maximum(new, 0.0)
+            h0 += float(step[-1])
+        if not (np.all(np.isfinite(q)) and math.isfinite(h0)):
+            return z
+        return self.state(q, h0)
+
     def loaded_nodes_system(self, idx: np.ndarray) -> np.ndarray:
         """``[[K_aa, 1], [w_a, 0]]``: the film on the nodes ``idx`` and the load they carry.
 
@@ -1086,8 +1188,13 @@ class LineContactDiscretisation:
         boundary crept one node per iteration and the direct iteration failed at
         u = 0.5-1 m/s, M >= 10, so the speed continuation ran). Not on a rough contact
         on the uniform grid, where it was no better (docs/solver.md): the guess is
-        returned as it is there.
+        returned as it is there. A rough contact with JFO cavitation on the non-uniform
+        grids starts from :meth:`mixed_guess` instead (the asperity pressure in the film
+        condition: 8-15 -> 9-11 iterations over the convergence map; with the penalty it
+        was 6-20 against 8-15 and is not used there, docs/solver.md).
         """
+        if self.jfo and self.contact.rough and self.nonuniform:
+            return self.mixed_guess(cond.load, abs(cond.entrainment))
         z = self.contact_guess(cond.load, abs(cond.entrainment))
         if self.contact.rough and not self.nonuniform:  # docs/solver.md: no gain on uniform
             return z

@@ -115,3 +115,50 @@ def test_grid_sequencing_only_on_fine_graded_grids():
     for settings in (E.STEADY_DEFAULT_SETTINGS, E.SolverSettings(nodes=801, grid="uniform")):
         disc = E._discretise(E.LineContact(R, E_REDUCED, ETA), settings, _load_for(100.0), SPEED)
         assert not E._sequenced(disc)  # 201 nodes (the coarsest level); the uniform grid
+
+
+#: Cold-solve Newton iterations of the rough knee contact with JFO cavitation at the default
+#: settings (benchmarks/ehl_steady_map.py --rough --cavitation jfo), measured with the mixed
+#: dry-contact start (LineContactDiscretisation.mixed_guess); before it: 15, 13, 11, 10.
+ROUGH_JFO_POINTS = {  # (M, u_m): iterations measured
+    (10000.0, 5e-4): 11,
+    (1000.0, 5e-3): 10,
+    (100.0, 5e-2): 10,
+    (10.0, 0.5): 10,
+}
+
+
+@pytest.mark.parametrize(("moes_load", "speed"), sorted(ROUGH_JFO_POINTS))
+def test_rough_jfo_cold_solve_from_the_mixed_start(rough_contact, moes_load, speed):
+    w = moes_load * math.sqrt(ETA * 2.0 * speed / (E_REDUCED * R)) * E_REDUCED * R
+    settings = replace(E.STEADY_DEFAULT_SETTINGS, cavitation="jfo")
+    sol = E.solve_steady(rough_contact, w, speed, settings)
+    assert sol.newton.converged and sol.newton.coarse_iterations == 0
+    assert sol.newton.iterations <= ROUGH_JFO_POINTS[(moes_load, speed)]
+    # the same solution as from the dry-contact guess (the start before the mixed one)
+    disc = E._discretise(rough_contact, sol.settings, w, speed)
+    old = E.solve_steady(
+        rough_contact, w, speed, sol.settings, initial_unknowns=disc.contact_guess(math.pi / 2, 1.0)
+    )
+    assert old.newton.iterations >= sol.newton.iterations
+    for name in ("central_film_thickness_m", "min_film_thickness_m", "max_total_pressure_Pa"):
+        assert getattr(sol.summary, name) == pytest.approx(getattr(old.summary, name), rel=1e-8)
+
+
+def test_mixed_guess_carries_the_load_with_the_asperity_film(rough_contact):
+    # M = 10000 at 0.5 mm/s: the asperities carry ~98 % of the load (lambda 0.33)
+    speed = 5e-4
+    w = 10000.0 * math.sqrt(ETA * 2.0 * speed / (E_REDUCED * R)) * E_REDUCED * R
+    settings = replace(E.STEADY_DEFAULT_SETTINGS, cavitation="jfo")
+    sol = E.solve_steady(rough_contact, w, speed, settings)
+    disc = E._discretise(rough_contact, sol.settings, w, speed)
+    guess = disc.mixed_guess(math.pi / 2, 1.0)
+    assert disc.load_weights @ guess[: disc.n] == pytest.approx(math.pi / 2, rel=1e-3)
+    film = disc.film(guess)
+    pressure = guess[: disc.n] - disc.asperity(film)[0]
+    assert np.min(pressure) > -1e-3 * np.max(guess[: disc.n])  # no P = -P_a outside contact
+    converged = disc.film(sol.unknowns)
+    assert np.min(film) == pytest.approx(np.min(converged), rel=0.05)  # 2 sigma was 6x
+    # a smooth contact: the dry-contact guess itself
+    smooth = E._discretise(E.LineContact(R, E_REDUCED, ETA), sol.settings, w, speed)
+    assert np.array_equal(smooth.mixed_guess(math.pi / 2, 1.0), smooth.contact_guess(math.pi / 2, 1.0))
