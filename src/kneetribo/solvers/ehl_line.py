@@ -1813,7 +1813,10 @@ def _newton_damped(
             break
         factors = _Factorisation()
         try:
-            factors.factorise(disc.jacobian(fields, cond))
+            if disc.jfo and JFO_SCHUR:  # the N+1 Schur complement, not the 2N+1 LU
+                factors.factorise_jfo(disc.jfo_jacobian(fields, cond))
+            else:
+                factors.factorise(disc.jacobian(fields, cond))
         except (ValueError, np.linalg.LinAlgError) as exc:
             report.message = f"singular Jacobian: {exc}"
             break
