@@ -52,19 +52,26 @@ def _entrainment_for_moes_load(m: float, w: float = KNEE.load_per_length_N_per_m
 def _solve_on_grids(contact, w, u, grids, domain=(-4.0, 4.0)):
     """Steady solutions on successively finer grids, each started from the previous one.
 
-    The coarse solution's total pressure is interpolated to the next grid and its separation
-    kept (the kernel datum does not depend on the grid): a continuation in N only, the
-    converged discrete solution does not depend on the start.
+    The coarse solution's total pressure (and film content, with JFO) is interpolated to the
+    next grid and its separation kept (the kernel datum does not depend on the grid): a
+    continuation in N only, the converged discrete solution does not depend on the start.
+    Uniform grids (what the tests' measured orders and dX are for; the default core grid
+    made the linear interpolation start from the wrong nodes: 40-46 iterations at 1601 and
+    3201 nodes instead of ~6).
     """
     out, guess = [], None
     for n in grids:
-        settings = SolverSettings(nodes=n, domain_start=domain[0], domain_end=domain[1])
+        settings = SolverSettings(
+            nodes=n, domain_start=domain[0], domain_end=domain[1], grid="uniform"
+        )
         start = None
         if guess is not None:
             x = np.linspace(domain[0], domain[1], n)
-            x_coarse, z_coarse = guess  # (Q, H0), or (Q, theta, H0) with JFO: Q and H0
-            q = np.interp(x, x_coarse, z_coarse[: x_coarse.size])
-            start = np.append(q, z_coarse[-1])
+            x_coarse, z_coarse = guess  # (Q, H0), or (Q, theta, H0) with JFO
+            m = x_coarse.size
+            parts = [np.interp(x, x_coarse, z_coarse[k * m : (k + 1) * m]) for k in
+                     range((z_coarse.size - 1) // m)]  # fmt: skip
+            start = np.concatenate([*parts, z_coarse[-1:]])
         sol = solve_steady(contact, w, u, settings, initial_unknowns=start)
         out.append(sol)
         guess = (np.linspace(domain[0], domain[1], n), sol.unknowns)
