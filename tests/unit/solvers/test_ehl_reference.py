@@ -61,8 +61,12 @@ def test_steady_agrees_with_reference(knee, kind, w, u, nodes, domain):
     # 5e-12. Tolerance 1e-8: 10x the fast solver's Newton tolerance (1e-9 on the relative
     # correction), well above the table error.
     contact = _contact(kind, knee)
-    settings = SolverSettings(
-        nodes=nodes, domain_start=domain[0], domain_end=domain[1], grid="uniform"
+    settings = SolverSettings(  # the reference's model: penalty cavitation, uniform grid
+        nodes=nodes,
+        domain_start=domain[0],
+        domain_end=domain[1],
+        grid="uniform",
+        cavitation="penalty",
     )
     fast = solve_steady(contact, w, u, settings)
     ref = reference_steady(contact, w, u, nodes, domain=domain)
@@ -95,7 +99,7 @@ def test_short_rough_transient_agrees_with_reference(rough_contact, knee):
         time,
         load,
         speed,
-        settings=SolverSettings(nodes=61, grid="uniform"),
+        settings=SolverSettings(nodes=61, grid="uniform", cavitation="penalty"),
         time_settings=ts,
     )
     ref = reference_transient(rough_contact, time, load, speed, steps=4, nodes=61)

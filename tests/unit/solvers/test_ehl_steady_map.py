@@ -84,7 +84,7 @@ def test_contact_guess_is_the_discrete_dry_contact_with_a_flat_gap():
     settings = SolverSettings(nodes=401, domain_start=-1.5, domain_end=1.25)
     disc = ehl_line._discretise(LineContact(R, E_REDUCED, ETA), settings, w, u)
     z = disc.contact_guess(math.pi / 2, 1.0)
-    q, gap = z[:-1], disc.film(z)
+    q, gap = z[: disc.n], disc.film(z)
     film = ehl_line.GUESS_FILM_FACTOR * ehl_line.moes_central_film_dimensionless(
         math.pi / 2, 1.0, disc.eps
     )

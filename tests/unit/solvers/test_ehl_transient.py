@@ -183,13 +183,15 @@ def test_squeeze_film_load_and_mass_balance_at_every_step(knee):
     # the inlet flow at Newton tolerance 1e-9 (2.6e-5 before 1f35c81); steps of relative film
     # change ~1e-3 make the balance error ~1e2-1e3 x the Newton tolerance. Tolerance 1e-5.
     # Load balance: measured 1.1e-15 (the load row is linear); tol 1e-12.
+    # Penalty cavitation: this file's balance (_mass_balance_error) stores the film H; the JFO
+    # balance (theta H) is kneetribo.solvers.ehl_balance's, tested below and in test_ehl_jfo.py.
     w, h00 = knee.load_per_length_N_per_m, 20e-6
     sol = solve_transient(
         _rigid(knee),
         [0.0, _squeeze_span(knee, h00, 5e-6, w)],
         [w, w],
         [0.0, 0.0],
-        settings=SolverSettings(nodes=101),
+        settings=SolverSettings(nodes=101, cavitation="penalty"),
         time_settings=TimeSettings(min_steps=50, newton_tolerance=TIGHT),
         initial_separation_m=h00,
     )
@@ -210,6 +212,29 @@ def test_squeeze_film_load_and_mass_balance_at_every_step(knee):
     assert np.all(errors < 1e-5) and np.all(source == 0.0)
 
 
+def test_jfo_squeeze_film_mass_balance_at_every_step(knee):
+    # The same squeeze with the default (JFO) cavitation at the default tolerances: the
+    # balance of the film content theta H (kneetribo.solvers.ehl_balance.mass_balance) per
+    # step. Near the ends, where P -> 0, the smoothed complementarity leaves 1 - theta ~
+    # 5e-13/P, which the stored content includes. Measured max 1.3e-8; tolerance 1e-6 (the
+    # issue's bound).
+    from kneetribo.solvers.ehl_balance import mass_balance
+
+    w, h00 = knee.load_per_length_N_per_m, 20e-6
+    sol = solve_transient(
+        _rigid(knee),
+        [0.0, _squeeze_span(knee, h00, 5e-6, w)],
+        [w, w],
+        [0.0, 0.0],
+        settings=SolverSettings(nodes=101),
+        time_settings=TimeSettings(min_steps=50),
+        initial_separation_m=h00,
+    )
+    assert sol.settings.cavitation == "jfo" and sol.completed
+    report = mass_balance(sol)
+    assert np.nanmax(report.relative_error) < 1e-6, np.nanmax(report.relative_error)
+
+
 # -- mixed lubrication over a gait-like cycle -------------------------------------------------
 
 
@@ -224,7 +249,8 @@ def gait_run(rough_contact):
         cycle.load_N / 0.0283,
         cycle.entrainment_velocity_m_per_s,
         cycle.sliding_velocity_m_per_s,
-        settings=SolverSettings(nodes=101),
+        # penalty: this file's balance is the penalty's (H stored, the penalty source)
+        settings=SolverSettings(nodes=101, cavitation="penalty"),
         time_settings=TimeSettings(newton_tolerance=1e-10, max_chord_iterations=30),
     )
 
@@ -267,7 +293,10 @@ def test_constant_inputs_converge_to_the_steady_solution(rough_contact, knee):
         [w, w],
         [u, u],
         settings=settings,
-        time_settings=TimeSettings(min_steps=100, newton_tolerance=TIGHT),
+        # JFO (the default) from rest under the full load: the first step's chord iteration
+        # needs 13-20 iterations to reach the tight tolerance (12 failed at every step size;
+        # the default tolerance needs no more than 12). Measured film 4.0e-9 of the steady.
+        time_settings=TimeSettings(min_steps=100, newton_tolerance=TIGHT, max_chord_iterations=30),
         initial_separation_m=5e-6,
     )
     film = np.max(np.abs(run.profiles.film_thickness_m[-1] / steady.profiles.film_thickness_m - 1))
