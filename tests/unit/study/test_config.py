@@ -165,14 +165,14 @@ def test_solver_keys_for_cavitation_start_and_layer_reach_the_tribo_stage(tmp_pa
     path = write_study(tmp_path, {"A": (70.0, ["a.csv"])})
     study = load_study(path)
     tribo = study.chain().tribo
-    assert tribo.solver.cavitation == "penalty" and tribo.initial_separation_m is None
+    assert tribo.solver.cavitation == "jfo" and tribo.initial_separation_m is None
     assert tribo.elasticity == "half-space" and tribo.layer_thickness_m is None
-    changed = study.with_overrides({"solver.cavitation": "jfo",
+    changed = study.with_overrides({"solver.cavitation": "penalty",
                                     "solver.initial_separation_m": 2e-6,
                                     "solver.elasticity": "layer",
                                     "solver.layer_thickness_m": 0.008}, {})
     tribo = changed.chain().tribo
-    assert tribo.solver.cavitation == "jfo" and tribo.initial_separation_m == 2e-6
+    assert tribo.solver.cavitation == "penalty" and tribo.initial_separation_m == 2e-6
     assert tribo.elasticity == "layer" and tribo.layer_thickness_m == 0.008
     with pytest.raises(InputError, match="layer_thickness_m"):
         study.with_overrides({"solver.elasticity": "layer"}, {})
