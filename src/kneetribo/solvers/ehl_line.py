@@ -1974,7 +1974,8 @@ def _transfer_from_coarse(
     """Start on ``disc`` from a solution on the ``coarse`` grid of the same domain and scales.
 
     The total pressure ``Q`` (and with JFO the film content ``theta``) is interpolated
-    linearly and ``H0`` kept (the kernel datum does not depend on the grid). Where that leaves the fine film thinner than
+    linearly and ``H0`` kept (the kernel datum does not depend on the grid). Where that
+    leaves the fine film thinner than
     :data:`GRID_SEQUENCE_FILM_FRACTION` of the coarse minimum film somewhere in the loaded
     zone (thin films: the film is far more sensitive to ``Q`` than ``Q``'s grid error), ``Q``
     on the loaded nodes and ``H0`` are corrected so that the fine film equals the linearly

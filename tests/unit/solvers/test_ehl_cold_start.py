@@ -192,4 +192,6 @@ def test_mixed_guess_carries_the_load_with_the_asperity_film(rough_contact):
     assert np.min(film) == pytest.approx(np.min(converged), rel=0.05)  # 2 sigma was 6x
     # a smooth contact: the dry-contact guess itself
     smooth = E._discretise(E.LineContact(R, E_REDUCED, ETA), sol.settings, w, speed)
-    assert np.array_equal(smooth.mixed_guess(math.pi / 2, 1.0), smooth.contact_guess(math.pi / 2, 1.0))
+    assert np.array_equal(
+        smooth.mixed_guess(math.pi / 2, 1.0), smooth.contact_guess(math.pi / 2, 1.0)
+    )
