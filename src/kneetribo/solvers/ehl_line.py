@@ -375,6 +375,18 @@ JFO_SCHUR_THETA_OFFSETS = (-2, -1, 0, 1, 2)
 JFO_ROW_UPDATE_CHANGE = 0.1
 #: ... for at most this many nodes (each one more solve); 0: never.
 JFO_ROW_UPDATE_MAX = 8
+#: JFO chord factorisation (:meth:`_Factorisation.factorise_jfo`): a complementarity row's
+#: asperity coupling ``g_i = phi_P P_a'_i`` (dense in ``Q`` through ``-g_i K_i``, and ``-g_i``
+#: on ``H0``) is dropped from the *factored* matrix where ``|g_i| max_j |K_ij|`` is below
+#: this fraction of the row's pivot (``|d phi/d Q_i|`` cavitated, ``|d phi/d theta_i|`` full
+#: film): the neglected term then moves the row's correction by less than that fraction of
+#: the pivot's (``P_a'`` times the film change, Greenwood–Tripp's ``F_{5/2}`` tail far from
+#: contact), so the chord iteration's contraction is unchanged to that order while the row
+#: leaves the dense cavitated block ``c1`` (the ``c1`` LU, its ``N+1`` right-hand sides and the
+#: ``top[:, c1] Y_c1`` product are most of a rough factorisation). The residual and the stop
+#: are exact, so the converged state is set by the tolerances, not by this; ``jacobian``
+#: stays exact. 0: every ``g_i != 0`` kept (the exact Jacobian factored).
+JFO_COUPLING_DROP_FRACTION = 1e-2
 #: The loaded zone (minimum film, error norm) is where ``Q`` exceeds this fraction of its peak.
 LOADED_ZONE_FRACTION = 1e-3
 #: Initial guess: film at least this many roughness RMS, and at least this (in ``a²/R``).
@@ -616,12 +628,22 @@ class _Factorisation:
         ``top[:, c1] Y_c1`` and ``T[:, fg] Y_fg`` (banded). Only those dense rows of ``Y``
         are kept for the solve (:meth:`_solve_jfo`). ``S`` is factored as :meth:`factorise`
         does. This is Gaussian elimination in another pivot order: the full solve's
-        corrections to round-off (``test_ehl_jfo.py``).
+        corrections to round-off (``test_ehl_jfo.py``) of the factored matrix, which is
+        ``parts`` with the negligible asperity couplings dropped
+        (:data:`JFO_COUPLING_DROP_FRACTION`; 0: ``parts`` exactly). The factored parts are
+        ``self.schur["parts"]`` (the chord row updates replace rows of that matrix).
         """
         top, kernel = parts.top, parts.kernel
         n = top.shape[0] - 1
         a, d, g = parts.pivot_q, parts.pivot_theta, parts.asperity_slope
         cav = np.abs(d) < JFO_SCHUR_PIVOT_THRESHOLD * np.abs(a)
+        if JFO_COUPLING_DROP_FRACTION > 0.0:  # negligible couplings out of the factored matrix
+            weak = np.abs(g) * np.max(np.abs(kernel), axis=1) < JFO_COUPLING_DROP_FRACTION * np.abs(
+                np.where(cav, a, d)
+            )
+            if weak.any():
+                g = np.where(weak, 0.0, g)
+                parts = dataclasses.replace(parts, asperity_slope=g)  # what is factored
         dense = g != 0.0  # the row is dense in Q (and has H0)
         c0 = np.flatnonzero(cav & ~dense)
         c1 = np.flatnonzero(cav & dense)

@@ -192,14 +192,16 @@ def test_jfo_steady_starts_from_a_penalty_solution(smooth_contact, knee):
 @pytest.mark.parametrize("direction", [1.0, -1.0])
 @pytest.mark.parametrize("converged", [False, True])
 def test_jfo_schur_solve_equals_the_full_solve(
-    smooth_contact, rough_contact, knee, rough, direction, converged
+    smooth_contact, rough_contact, knee, rough, direction, converged, monkeypatch
 ):
     """The N+1 Schur complement of the film content gives the full 2N+1 solve to round-off:
     at the Jacobian test's random states (both sides of the Fischer–Burmeister corner at
     random) and at a converged steady state (sharp cavitation front, P_a' != 0 there when
     rough), with nodes of every class of the elimination (cavitated without and with
     asperity slope, full film with and without: c0, c1, full, fg), for one right-hand
-    side and several."""
+    side and several. The exact Jacobian factored (no dropped asperity couplings); with
+    the default drop, the solve is the full solve of the factored parts, which differ from
+    the exact Jacobian only in the dropped (small) couplings."""
     contact = rough_contact if rough else smooth_contact
     disc = E._discretise(
         contact, E.SolverSettings(nodes=61, cavitation="jfo"), knee.load_per_length_N_per_m, 0.05
@@ -227,9 +229,23 @@ def test_jfo_schur_solve_equals_the_full_solve(
     assert again.theta.keys() == parts.theta.keys()
     for o, band in parts.theta.items():
         np.testing.assert_array_equal(again.theta[o], band)
+    dropped = E._Factorisation()
+    dropped.factorise_jfo(parts)  # the default: negligible couplings out of the factors
+    used = dropped.schur["parts"]
+    off = used.asperity_slope != parts.asperity_slope
+    np.testing.assert_array_equal(used.asperity_slope[off], 0.0)
+    weak = np.abs(parts.asperity_slope) * np.max(np.abs(disc.kernel), axis=1)
+    pivots = np.where(dropped.schur["cav"], parts.pivot_q, parts.pivot_theta)
+    assert np.all(weak[off] < E.JFO_COUPLING_DROP_FRACTION * np.abs(pivots[off]))
+    used_full = E._Factorisation()
+    used_full.factorise(used.full())
+    expected, got = used_full.solve(r), dropped.solve(r)
+    assert np.max(np.abs(got - expected)) <= 1e-10 * np.max(np.abs(expected))
+    monkeypatch.setattr(E, "JFO_COUPLING_DROP_FRACTION", 0.0)
     full, schur = E._Factorisation(), E._Factorisation()
     full.factorise(jac)
     schur.factorise_jfo(parts)
+    assert schur.schur["parts"] is parts
     s = schur.schur
     cav = s["cav"]
     assert 0 < cav.sum() < n  # both pivots in use
@@ -253,7 +269,8 @@ def test_jfo_chord_row_update_equals_the_updated_jacobian(
 ):
     """The chord correction with fresh complementarity rows (Woodbury on the Schur factors)
     is the solve with the factored Jacobian whose rows of the changed nodes are replaced by
-    the current ones."""
+    the current ones (the factored Jacobian: the exact one less the dropped asperity
+    couplings, :data:`~kneetribo.solvers.ehl_line.JFO_COUPLING_DROP_FRACTION`)."""
     contact = rough_contact if rough else smooth_contact
     disc = E._discretise(
         contact, E.SolverSettings(nodes=61, cavitation="jfo"), knee.load_per_length_N_per_m, 0.05
@@ -279,7 +296,7 @@ def test_jfo_chord_row_update_equals_the_updated_jacobian(
     change = np.abs(a_new - jac[n + idx, idx]) + np.abs(d_new - jac[n + idx, n + idx])
     changed = np.flatnonzero(change > E.JFO_ROW_UPDATE_CHANGE)
     assert 0 < changed.size <= E.JFO_ROW_UPDATE_MAX
-    updated = jac.copy()
+    updated = factors.schur["parts"].full()
     updated[n + changed] = disc.jacobian(fields2, cond)[n + changed]
     expected = np.linalg.solve(updated, r2)
     got = E._solve_with_fresh_complementarity(disc, factors, r2, fields2)
