@@ -2119,8 +2119,9 @@ def _solve_with_fresh_complementarity(
     :data:`JFO_ROW_UPDATE_CHANGE` since the factorisation (a node crossing the corner of
     the Fischer–Burmeister function: cavitation or reformation), the stale row is replaced
     by the current one through the Woodbury formula on the factors: ``k`` more solves and a
-    ``k × k`` system. With more than :data:`JFO_ROW_UPDATE_MAX` such nodes the plain chord
-    correction is returned. Only the iteration matrix changes, not the residual or the stop.
+    ``k × k`` system (the solves ``J^-1 e_{N+i}`` are kept with the factors: a node's
+    column is solved once per factorisation). With more than :data:`JFO_ROW_UPDATE_MAX`
+    such nodes the plain chord correction is returned. Only the iteration matrix changes, not the residual or the stop.
     """
     n = disc.n
     parts = factors.schur["parts"]
@@ -2134,9 +2135,16 @@ def _solve_with_fresh_complementarity(
         a_ref[changed], d_ref[changed], parts.asperity_slope[changed], changed
     )
     v = disc.complementarity_rows(fields, changed) - stale  # J_new = J + E v
-    unit = np.zeros((disc.size, changed.size))
-    unit[n + changed, np.arange(changed.size)] = 1.0
-    w = factors.solve(unit)
+    # w = J^-1 E: its column of a node depends on the factors only, so it is kept with them
+    # (the changed nodes of one factorisation's iterations are mostly the same ones)
+    columns = factors.schur.setdefault("update_columns", {})
+    missing = [i for i in changed.tolist() if i not in columns]
+    if missing:
+        unit = np.zeros((disc.size, len(missing)))
+        unit[n + np.asarray(missing), np.arange(len(missing))] = 1.0
+        for i, column in zip(missing, factors.solve(unit).T, strict=True):
+            columns[i] = column
+    w = np.column_stack([columns[i] for i in changed.tolist()])
     m = np.eye(changed.size) + v @ w
     return x0 - w @ np.linalg.solve(m, v @ x0)
 
