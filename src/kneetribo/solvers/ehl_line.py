@@ -350,6 +350,16 @@ CHORD_FIRST_ITERATION_FRACTION = 0.1
 #: this fraction of the step's largest flow as well (the correction test alone left per-step
 #: mass errors up to 2e-3 at the default Newton tolerance; docs/solver.md).
 JFO_MASS_TOLERANCE = 1e-7
+#: JFO chord iteration: after a failed mass check (the correction converged, the cell
+#: balances not yet below :data:`JFO_MASS_TOLERANCE`) the factors are kept, instead of
+#: refactoring, when the last contraction rate times the imbalance's ratio to its tolerance
+#: is at most 1 (a linear iteration is predicted to meet the balances in one more
+#: iteration); False: always refactor (a factorisation older than one iteration). On the
+#: rough gait example 411 -> 380 factorisations, p_max/min film/solid friction impulse within
+#: 4e-10; on the smooth one 393 -> 351, rejected 18 -> 19, min film -2.8 %: a tolerance-level
+#: difference, the smooth minimum film moving by +3.1 % (always refactor) and +0.2 % (kept)
+#: from a run at 10x tighter Newton and mass tolerances.
+JFO_MASS_KEEP_FACTORS = True
 #: JFO: weight of the film content's RMS change in the local error norm of the step-size
 #: control (0: not controlled). BDF2 is not monotone: without it, steps across a reformation
 #: front undershot theta to -1.1 (docs/solver.md).
@@ -1069,7 +1079,14 @@ class LineContactDiscretisation:
         jac[-1, :n] = self.load_weights
 
     def mass_residual_converged(self, residual: np.ndarray, fields: dict, cond: _Conditions):
-        """JFO stop: the summed cell imbalances are below :data:`JFO_MASS_TOLERANCE` of the flows.
+        """JFO stop: the summed cell imbalances are below :data:`JFO_MASS_TOLERANCE` of the flows."""
+        return self.mass_residual_ratio(residual, fields, cond) <= 1.0
+
+    def mass_residual_ratio(
+        self, residual: np.ndarray, fields: dict, cond: _Conditions
+    ) -> float:
+        """The summed cell imbalances over :data:`JFO_MASS_TOLERANCE` of the flows (the
+        stop of :meth:`mass_residual_converged` is ``<= 1``).
 
         The interior balances telescope: their sum is the step's mass-balance error
         (in - out - storage), so bounding ``sum |R_i|`` by the largest face flux or storage
@@ -1086,7 +1103,7 @@ class LineContactDiscretisation:
             reynolds.cell_volumes(self.spacing) * np.broadcast_to(rate, h.shape)[1:-1]
         )
         scale = max(float(np.max(np.abs(flux))), abs(storage), CORRECTION_NORM_FLOOR)
-        return float(np.sum(np.abs(residual[1 : n - 1]))) <= JFO_MASS_TOLERANCE * scale
+        return float(np.sum(np.abs(residual[1 : n - 1]))) / (JFO_MASS_TOLERANCE * scale)
 
     def _complementarity_slopes(self, fields: dict) -> tuple[np.ndarray, np.ndarray]:
         """``d phi/d P`` and ``d phi/d b`` of the complementarity rows, the end rows theta = 1."""
@@ -2170,6 +2187,7 @@ def _newton_chord(
     previous = math.inf
     age = 1_000  # iterations since the factorisation in `factors` was made
     pending = False  # JFO: converged by the correction, the mass residual still to check
+    pending_rate = math.inf  # ... and the contraction rate of the iteration that got there
     evaluated = False  # r and fields are those of the current z (kept over a refactoring)
     for it in range(1, max_iterations + 1):
         if not evaluated:
@@ -2179,11 +2197,15 @@ def _newton_chord(
             report.message = "non-finite residual"
             return z, report
         if pending:
-            if disc.mass_residual_converged(r, fields, cond):
+            ratio = disc.mass_residual_ratio(r, fields, cond)
+            if ratio <= 1.0:
                 report.converged = True
                 return z, report
             pending = False
-            if age > 1:  # a fresh Jacobian meets the balances in one or two iterations
+            # a fresh Jacobian meets the balances in one or two iterations; the old one is
+            # kept when its contraction rate predicts that one more iteration meets them
+            keep = JFO_MASS_KEEP_FACTORS and pending_rate * ratio <= 1.0
+            if age > 1 and not keep:
                 factors.clear()
                 previous = math.inf
         if factors.lu is None:
@@ -2229,6 +2251,7 @@ def _newton_chord(
         ):
             if disc.jfo:  # the stop also needs the cell balances (mass) to be met
                 pending = True
+                pending_rate = theta if contracting else math.inf
                 previous = size
                 continue
             report.converged = True
