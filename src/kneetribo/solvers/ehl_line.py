@@ -383,8 +383,13 @@ JFO_SCHUR_THETA_OFFSETS = (-2, -1, 0, 1, 2)
 #: ``d phi/d theta_i`` moved by more than this since the factorisation (they are in [0, 2];
 #: crossing the Fischer–Burmeister corner moves one from ~0 to ~1) ...
 JFO_ROW_UPDATE_CHANGE = 0.1
-#: ... for at most this many nodes (each one more solve); 0: never.
-JFO_ROW_UPDATE_MAX = 8
+#: ... for at most this many nodes (each one more solve per factorisation, the solves kept
+#: with the factors, and a ``k × k`` system per iteration); 0: never. More rows updated
+#: keep the chord iteration contracting through cavitation and reformation: on the rough
+#: gait example 8 -> 64 took 282 -> 267 steps, 15 -> 4 rejected, 1797 -> 1462 iterations,
+#: 380 -> 257 factorisations (128: 1447 and 246, but ``k² (2N+1)`` per iteration for the
+#: ``k × k`` system approaches a factorisation's cost).
+JFO_ROW_UPDATE_MAX = 64
 #: JFO chord factorisation (:meth:`_Factorisation.factorise_jfo`): a complementarity row's
 #: asperity coupling ``g_i = phi_P P_a'_i`` (dense in ``Q`` through ``-g_i K_i``, and ``-g_i``
 #: on ``H0``) is dropped from the *factored* matrix where ``|g_i| max_j |K_ij|`` is below
