@@ -19,8 +19,9 @@ steps, and the parent reports how far this tree's results are from the baseline'
 number of accepted steps, bitwise equality of all fields, else max |dp|/p_max and
 max |dh|/h over the run.
 
-``--cavitation jfo`` times the mass-conserving cavitation (``SolverSettings(cavitation=
-"jfo")``, the stage's other settings unchanged) in both versions instead of the penalty;
+``--cavitation`` sets the gait example's cavitation model in both versions (the stage's
+other settings unchanged; ``penalty``, the option's default, is no longer the settings'
+default, which is ``jfo``); ``--cavitation jfo`` times the mass-conserving cavitation;
 the agreement then also compares the film content (``max |dtheta|``). The DM cycle's chain
 takes its solver settings from the example study, so with ``jfo`` only the gait example is
 timed.
@@ -70,9 +71,9 @@ def _child(cycle_file: str | None, out: str, cavitation: str = "penalty") -> Non
     greenwood_tripp.f52(1.0)  # the table, outside the timings
     cases = {}
     stage, cycle = TriboContactStage(), gait_like_cycle()
-    if cavitation != "penalty":
-        solver = dataclasses.replace(stage.solver, cavitation=cavitation)
-        stage = dataclasses.replace(stage, solver=solver)
+    # always explicit: the settings' default cavitation is JFO since af1213c
+    solver = dataclasses.replace(stage.solver, cavitation=cavitation)
+    stage = dataclasses.replace(stage, solver=solver)
     cases["gait"] = lambda: stage.run(cycle, GAIT_CONTACT_LENGTH_M)
     if cycle_file and cavitation == "penalty":
         from kneetribo.pipeline import KneeReactionCycle
