@@ -9,7 +9,7 @@ its ``src`` is exported with ``git archive`` into a temporary directory). Run::
 
     KNEETRIBO_DATA=/work/shared/data python benchmarks/ehl_step_cost.py [--repeats 3]
         [--baseline REV | --no-baseline] [--cycle-file PATH] [--cavitation {penalty,jfo}]
-        [--json]
+        [--roughness RMS_M] [--json]
 
 Each timing is one child process per code version and repeat, the two versions alternating
 (a loaded, shared machine then slows both alike); the best of ``--repeats`` is reported.
@@ -58,7 +58,9 @@ DEFAULT_CYCLE_FILE = str(
 )
 
 
-def _child(cycle_file: str | None, out: str, cavitation: str = "penalty") -> None:
+def _child(
+    cycle_file: str | None, out: str, cavitation: str = "penalty", roughness: float | None = None
+) -> None:
     """Time each case once (after an untimed run) with the ``kneetribo`` on sys.path."""
     import dataclasses
 
@@ -74,6 +76,8 @@ def _child(cycle_file: str | None, out: str, cavitation: str = "penalty") -> Non
     # always explicit: the settings' default cavitation is JFO since af1213c
     solver = dataclasses.replace(stage.solver, cavitation=cavitation)
     stage = dataclasses.replace(stage, solver=solver)
+    if roughness is not None:  # e.g. 0: the smooth gait example
+        stage = dataclasses.replace(stage, roughness_rms_m=roughness)
     cases["gait"] = lambda: stage.run(cycle, GAIT_CONTACT_LENGTH_M)
     if cycle_file and cavitation == "penalty":
         from kneetribo.pipeline import KneeReactionCycle
@@ -103,9 +107,13 @@ def _child(cycle_file: str | None, out: str, cavitation: str = "penalty") -> Non
     print(json.dumps(timings))
 
 
-def _run_child(src: Path, cycle_file: str | None, out: Path, cavitation: str) -> dict:
+def _run_child(
+    src: Path, cycle_file: str | None, out: Path, cavitation: str, roughness: float | None
+) -> dict:
     env = dict(os.environ, PYTHONPATH=str(src), MPLBACKEND="Agg")
     cmd = [sys.executable, __file__, "--child", "--out", str(out), "--cavitation", cavitation]
+    if roughness is not None:
+        cmd += ["--roughness", repr(roughness)]
     if cycle_file:
         cmd += ["--cycle-file", cycle_file]
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
@@ -149,15 +157,21 @@ def main(argv: list[str] | None = None) -> int:
         default="penalty",
         help="cavitation model of both versions (jfo: the gait example only)",
     )
+    parser.add_argument(
+        "--roughness",
+        type=float,
+        default=None,
+        help="the gait example's roughness RMS [m] (0: smooth; default the stage's)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     cycle_file = args.cycle_file if args.cycle_file and Path(args.cycle_file).exists() else None
     if args.child:
-        _child(cycle_file, args.out, args.cavitation)
+        _child(cycle_file, args.out, args.cavitation, args.roughness)
         return 0
-    if args.cavitation != "penalty":
+    if args.cavitation != "penalty" or args.roughness is not None:
         cycle_file = None  # the study chain's settings are the study's
     elif cycle_file is None:
         print(f"note: {args.cycle_file} not found: gait example only", file=sys.stderr)
@@ -176,7 +190,9 @@ def main(argv: list[str] | None = None) -> int:
         best: dict[str, dict[str, float]] = {v: {} for v in versions}
         for _ in range(args.repeats):
             for version, src in versions.items():
-                timings = _run_child(src, cycle_file, tmp / f"{version}.npz", args.cavitation)
+                timings = _run_child(
+                    src, cycle_file, tmp / f"{version}.npz", args.cavitation, args.roughness
+                )
                 for name, seconds in timings.items():
                     best[version][name] = min(best[version].get(name, float("inf")), seconds)
         out = {"repeats": args.repeats, "cavitation": args.cavitation, "best_s": best}
