@@ -355,7 +355,7 @@ JFO_MASS_TOLERANCE = 1e-7
 #: refactoring, when the last contraction rate times the imbalance's ratio to its tolerance
 #: is at most 1 (a linear iteration is predicted to meet the balances in one more
 #: iteration); False: always refactor (a factorisation older than one iteration). On the
-#: rough gait example 411 -> 380 factorisations, p_max/min film/solid friction impulse within
+#: rough gait example (with :data:`JFO_ROW_UPDATE_MAX` = 8) 411 -> 380 factorisations, p_max/min film/solid friction impulse within
 #: 4e-10; on the smooth one 393 -> 351, rejected 18 -> 19, min film -2.8 %: a tolerance-level
 #: difference, the smooth minimum film moving by +3.1 % (always refactor) and +0.2 % (kept)
 #: from a run at 10x tighter Newton and mass tolerances.
@@ -400,7 +400,9 @@ JFO_ROW_UPDATE_MAX = 64
 #: leaves the dense cavitated block ``c1`` (the ``c1`` LU, its ``N+1`` right-hand sides and the
 #: ``top[:, c1] Y_c1`` product are most of a rough factorisation). The residual and the stop
 #: are exact, so the converged state is set by the tolerances, not by this; ``jacobian``
-#: stays exact. 0: every ``g_i != 0`` kept (the exact Jacobian factored).
+#: stays exact. 0: every ``g_i != 0`` kept (the exact Jacobian factored). On the rough gait
+#: example ``c1`` (median over the factorisations) 74 -> 51 (1e-1: 48, but 3 more rejected
+#: steps), ``factorise_jfo`` ~15 % cheaper, iterations 1795 -> 1787, results within 3e-9.
 JFO_COUPLING_DROP_FRACTION = 1e-2
 #: The loaded zone (minimum film, error norm) is where ``Q`` exceeds this fraction of its peak.
 LOADED_ZONE_FRACTION = 1e-3
@@ -2185,7 +2187,12 @@ def _newton_chord(
     ``theta_k = |dz_k| / |dz_{k-1}|`` the remaining error is about
     ``theta/(1-theta) |dz_k|``. A correction from a stale Jacobian that grows
     (``theta >= 1``) is discarded and the Jacobian refactored at the last good iterate; the
-    iteration budget bounds the rest, after which the caller shortens the step.
+    iteration budget bounds the rest, after which the caller shortens the step. JFO: the
+    stop needs the cell balances as well (:meth:`LineContactDiscretisation.mass_residual_ratio`);
+    after a failed check the factors are refactored unless the last contraction rate
+    predicts one more iteration meets them (:data:`JFO_MASS_KEEP_FACTORS`), and the
+    factored matrix may lack negligible asperity couplings
+    (:data:`JFO_COUPLING_DROP_FRACTION`): only the iteration matrix is approximate.
     """
     report = NewtonReport()
     z = z0.copy()

@@ -301,3 +301,40 @@ def test_jfo_chord_row_update_equals_the_updated_jacobian(
     expected = np.linalg.solve(updated, r2)
     got = E._solve_with_fresh_complementarity(disc, factors, r2, fields2)
     assert np.max(np.abs(got - expected)) <= 1e-9 * np.max(np.abs(expected))
+
+
+def test_jfo_chord_with_dropped_asperity_couplings_converges_to_the_same_state(
+    rough_contact, knee, monkeypatch
+):
+    """Dropping the negligible asperity couplings from the factored matrix
+    (:data:`~kneetribo.solvers.ehl_line.JFO_COUPLING_DROP_FRACTION`) changes the chord
+    iteration, not what it converges to: from the same perturbed rough steady state both
+    converge, to the same state within the Newton tolerance, with no more iterations."""
+    disc = E._discretise(
+        rough_contact,
+        E.SolverSettings(nodes=101, cavitation="jfo"),
+        knee.load_per_length_N_per_m,
+        0.02,
+    )
+    n = disc.n
+    cond = E._Conditions(1.0, math.pi / 2)
+    z, rep = E._solve_steady_state(disc, disc.hertz_guess(math.pi / 2, 1.0), cond)
+    assert rep.converged
+    rng = np.random.default_rng(7)
+    z0 = z.copy()
+    z0[:n] *= 1.0 + 1e-3 * rng.standard_normal(n)
+    tol = 1e-9
+    results = {}
+    for fraction in (0.0, E.JFO_COUPLING_DROP_FRACTION):
+        monkeypatch.setattr(E, "JFO_COUPLING_DROP_FRACTION", fraction)
+        factors = E._Factorisation()
+        factors.factorise_jfo(disc.jfo_jacobian(disc.residual(z0, cond)[1], cond))
+        if fraction > 0.0:  # couplings were dropped: the test exercises the drop
+            assert factors.schur["parts"].asperity_slope.tolist() != (
+                disc.jfo_jacobian(disc.residual(z0, cond)[1], cond).asperity_slope.tolist()
+            )
+        results[fraction] = E._newton_chord(disc, z0, cond, factors, 30, tol)
+    (z_exact, rep_exact), (z_drop, rep_drop) = results.values()
+    assert rep_exact.converged and rep_drop.converged
+    assert rep_drop.iterations <= rep_exact.iterations + 1
+    assert disc.correction_norm(z_drop - z_exact, z_exact) <= 100 * tol
