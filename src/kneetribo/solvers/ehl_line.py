@@ -355,10 +355,11 @@ JFO_MASS_TOLERANCE = 1e-7
 #: refactoring, when the last contraction rate times the imbalance's ratio to its tolerance
 #: is at most 1 (a linear iteration is predicted to meet the balances in one more
 #: iteration); False: always refactor (a factorisation older than one iteration). On the
-#: rough gait example (with :data:`JFO_ROW_UPDATE_MAX` = 8) 411 -> 380 factorisations, p_max/min film/solid friction impulse within
-#: 4e-10; on the smooth one 393 -> 351, rejected 18 -> 19, min film -2.8 %: a tolerance-level
-#: difference, the smooth minimum film moving by +3.1 % (always refactor) and +0.2 % (kept)
-#: from a run at 10x tighter Newton and mass tolerances.
+#: rough gait example (with :data:`JFO_ROW_UPDATE_MAX` = 8) 411 -> 380 factorisations,
+#: p_max/min film/solid friction impulse within 4e-10; on the smooth one 393 -> 351,
+#: rejected 18 -> 19, min film -2.8 %: a tolerance-level difference, the smooth minimum
+#: film being +3.1 % (always refactor) and +0.2 % (kept) from a run at 10x tighter Newton
+#: and mass tolerances.
 JFO_MASS_KEEP_FACTORS = True
 #: JFO: weight of the film content's RMS change in the local error norm of the step-size
 #: control (0: not controlled). BDF2 is not monotone: without it, steps across a reformation
@@ -1086,7 +1087,8 @@ class LineContactDiscretisation:
         jac[-1, :n] = self.load_weights
 
     def mass_residual_converged(self, residual: np.ndarray, fields: dict, cond: _Conditions):
-        """JFO stop: the summed cell imbalances are below :data:`JFO_MASS_TOLERANCE` of the flows."""
+        """JFO stop: the summed cell imbalances are below :data:`JFO_MASS_TOLERANCE` of the
+        flows."""
         return self.mass_residual_ratio(residual, fields, cond) <= 1.0
 
     def mass_residual_ratio(
@@ -2145,7 +2147,8 @@ def _solve_with_fresh_complementarity(
     by the current one through the Woodbury formula on the factors: ``k`` more solves and a
     ``k × k`` system (the solves ``J^-1 e_{N+i}`` are kept with the factors: a node's
     column is solved once per factorisation). With more than :data:`JFO_ROW_UPDATE_MAX`
-    such nodes the plain chord correction is returned. Only the iteration matrix changes, not the residual or the stop.
+    such nodes the plain chord correction is returned. Only the iteration matrix changes,
+    not the residual or the stop.
     """
     n = disc.n
     parts = factors.schur["parts"]
