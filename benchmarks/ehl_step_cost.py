@@ -9,7 +9,7 @@ its ``src`` is exported with ``git archive`` into a temporary directory). Run::
 
     KNEETRIBO_DATA=/work/shared/data python benchmarks/ehl_step_cost.py [--repeats 3]
         [--baseline REV | --no-baseline] [--cycle-file PATH] [--cavitation {penalty,jfo}]
-        [--json]
+        [--roughness RMS_M] [--json]
 
 Each timing is one child process per code version and repeat, the two versions alternating
 (a loaded, shared machine then slows both alike); the best of ``--repeats`` is reported.
@@ -19,8 +19,9 @@ steps, and the parent reports how far this tree's results are from the baseline'
 number of accepted steps, bitwise equality of all fields, else max |dp|/p_max and
 max |dh|/h over the run.
 
-``--cavitation jfo`` times the mass-conserving cavitation (``SolverSettings(cavitation=
-"jfo")``, the stage's other settings unchanged) in both versions instead of the penalty;
+``--cavitation`` sets the gait example's cavitation model in both versions (the stage's
+other settings unchanged; ``penalty``, the option's default, is no longer the settings'
+default, which is ``jfo``); ``--cavitation jfo`` times the mass-conserving cavitation;
 the agreement then also compares the film content (``max |dtheta|``). The DM cycle's chain
 takes its solver settings from the example study, so with ``jfo`` only the gait example is
 timed.
@@ -57,7 +58,9 @@ DEFAULT_CYCLE_FILE = str(
 )
 
 
-def _child(cycle_file: str | None, out: str, cavitation: str = "penalty") -> None:
+def _child(
+    cycle_file: str | None, out: str, cavitation: str = "penalty", roughness: float | None = None
+) -> None:
     """Time each case once (after an untimed run) with the ``kneetribo`` on sys.path."""
     import dataclasses
 
@@ -70,9 +73,11 @@ def _child(cycle_file: str | None, out: str, cavitation: str = "penalty") -> Non
     greenwood_tripp.f52(1.0)  # the table, outside the timings
     cases = {}
     stage, cycle = TriboContactStage(), gait_like_cycle()
-    if cavitation != "penalty":
-        solver = dataclasses.replace(stage.solver, cavitation=cavitation)
-        stage = dataclasses.replace(stage, solver=solver)
+    # always explicit: the settings' default cavitation is JFO since af1213c
+    solver = dataclasses.replace(stage.solver, cavitation=cavitation)
+    stage = dataclasses.replace(stage, solver=solver)
+    if roughness is not None:  # e.g. 0: the smooth gait example
+        stage = dataclasses.replace(stage, roughness_rms_m=roughness)
     cases["gait"] = lambda: stage.run(cycle, GAIT_CONTACT_LENGTH_M)
     if cycle_file and cavitation == "penalty":
         from kneetribo.pipeline import KneeReactionCycle
@@ -102,9 +107,13 @@ def _child(cycle_file: str | None, out: str, cavitation: str = "penalty") -> Non
     print(json.dumps(timings))
 
 
-def _run_child(src: Path, cycle_file: str | None, out: Path, cavitation: str) -> dict:
+def _run_child(
+    src: Path, cycle_file: str | None, out: Path, cavitation: str, roughness: float | None
+) -> dict:
     env = dict(os.environ, PYTHONPATH=str(src), MPLBACKEND="Agg")
     cmd = [sys.executable, __file__, "--child", "--out", str(out), "--cavitation", cavitation]
+    if roughness is not None:
+        cmd += ["--roughness", repr(roughness)]
     if cycle_file:
         cmd += ["--cycle-file", cycle_file]
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
@@ -148,15 +157,21 @@ def main(argv: list[str] | None = None) -> int:
         default="penalty",
         help="cavitation model of both versions (jfo: the gait example only)",
     )
+    parser.add_argument(
+        "--roughness",
+        type=float,
+        default=None,
+        help="the gait example's roughness RMS [m] (0: smooth; default the stage's)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     cycle_file = args.cycle_file if args.cycle_file and Path(args.cycle_file).exists() else None
     if args.child:
-        _child(cycle_file, args.out, args.cavitation)
+        _child(cycle_file, args.out, args.cavitation, args.roughness)
         return 0
-    if args.cavitation != "penalty":
+    if args.cavitation != "penalty" or args.roughness is not None:
         cycle_file = None  # the study chain's settings are the study's
     elif cycle_file is None:
         print(f"note: {args.cycle_file} not found: gait example only", file=sys.stderr)
@@ -175,7 +190,9 @@ def main(argv: list[str] | None = None) -> int:
         best: dict[str, dict[str, float]] = {v: {} for v in versions}
         for _ in range(args.repeats):
             for version, src in versions.items():
-                timings = _run_child(src, cycle_file, tmp / f"{version}.npz", args.cavitation)
+                timings = _run_child(
+                    src, cycle_file, tmp / f"{version}.npz", args.cavitation, args.roughness
+                )
                 for name, seconds in timings.items():
                     best[version][name] = min(best[version].get(name, float("inf")), seconds)
         out = {"repeats": args.repeats, "cavitation": args.cavitation, "best_s": best}

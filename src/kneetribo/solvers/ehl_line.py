@@ -350,6 +350,17 @@ CHORD_FIRST_ITERATION_FRACTION = 0.1
 #: this fraction of the step's largest flow as well (the correction test alone left per-step
 #: mass errors up to 2e-3 at the default Newton tolerance; docs/solver.md).
 JFO_MASS_TOLERANCE = 1e-7
+#: JFO chord iteration: after a failed mass check (the correction converged, the cell
+#: balances not yet below :data:`JFO_MASS_TOLERANCE`) the factors are kept, instead of
+#: refactoring, when the last contraction rate times the imbalance's ratio to its tolerance
+#: is at most 1 (a linear iteration is predicted to meet the balances in one more
+#: iteration); False: always refactor (a factorisation older than one iteration). On the
+#: rough gait example (with :data:`JFO_ROW_UPDATE_MAX` = 8) 411 -> 380 factorisations,
+#: p_max/min film/solid friction impulse within 4e-10; on the smooth one 393 -> 351,
+#: rejected 18 -> 19, min film -2.8 %: a tolerance-level difference, the smooth minimum
+#: film being +3.1 % (always refactor) and +0.2 % (kept) from a run at 10x tighter Newton
+#: and mass tolerances.
+JFO_MASS_KEEP_FACTORS = True
 #: JFO: weight of the film content's RMS change in the local error norm of the step-size
 #: control (0: not controlled). BDF2 is not monotone: without it, steps across a reformation
 #: front undershot theta to -1.1 (docs/solver.md).
@@ -373,8 +384,27 @@ JFO_SCHUR_THETA_OFFSETS = (-2, -1, 0, 1, 2)
 #: ``d phi/d theta_i`` moved by more than this since the factorisation (they are in [0, 2];
 #: crossing the Fischer–Burmeister corner moves one from ~0 to ~1) ...
 JFO_ROW_UPDATE_CHANGE = 0.1
-#: ... for at most this many nodes (each one more solve); 0: never.
-JFO_ROW_UPDATE_MAX = 8
+#: ... for at most this many nodes (each one more solve per factorisation, the solves kept
+#: with the factors, and a ``k × k`` system per iteration); 0: never. More rows updated
+#: keep the chord iteration contracting through cavitation and reformation: on the rough
+#: gait example 8 -> 64 took 282 -> 267 steps, 15 -> 4 rejected, 1797 -> 1462 iterations,
+#: 380 -> 257 factorisations (128: 1447 and 246, but ``k² (2N+1)`` per iteration for the
+#: ``k × k`` system approaches a factorisation's cost).
+JFO_ROW_UPDATE_MAX = 64
+#: JFO chord factorisation (:meth:`_Factorisation.factorise_jfo`): a complementarity row's
+#: asperity coupling ``g_i = phi_P P_a'_i`` (dense in ``Q`` through ``-g_i K_i``, and ``-g_i``
+#: on ``H0``) is dropped from the *factored* matrix where ``|g_i| max_j |K_ij|`` is below
+#: this fraction of the row's pivot (``|d phi/d Q_i|`` cavitated, ``|d phi/d theta_i|`` full
+#: film): the neglected term then moves the row's correction by less than that fraction of
+#: the pivot's (``P_a'`` times the film change, Greenwood–Tripp's ``F_{5/2}`` tail far from
+#: contact), so the chord iteration's contraction is unchanged to that order while the row
+#: leaves the dense cavitated block ``c1`` (the ``c1`` LU, its ``N+1`` right-hand sides and the
+#: ``top[:, c1] Y_c1`` product are most of a rough factorisation). The residual and the stop
+#: are exact, so the converged state is set by the tolerances, not by this; ``jacobian``
+#: stays exact. 0: every ``g_i != 0`` kept (the exact Jacobian factored). On the rough gait
+#: example ``c1`` (median over the factorisations) 74 -> 51 (1e-1: 48, but 3 more rejected
+#: steps), ``factorise_jfo`` ~15 % cheaper, iterations 1795 -> 1787, results within 3e-9.
+JFO_COUPLING_DROP_FRACTION = 1e-2
 #: The loaded zone (minimum film, error norm) is where ``Q`` exceeds this fraction of its peak.
 LOADED_ZONE_FRACTION = 1e-3
 #: Initial guess: film at least this many roughness RMS, and at least this (in ``a²/R``).
@@ -616,12 +646,22 @@ class _Factorisation:
         ``top[:, c1] Y_c1`` and ``T[:, fg] Y_fg`` (banded). Only those dense rows of ``Y``
         are kept for the solve (:meth:`_solve_jfo`). ``S`` is factored as :meth:`factorise`
         does. This is Gaussian elimination in another pivot order: the full solve's
-        corrections to round-off (``test_ehl_jfo.py``).
+        corrections to round-off (``test_ehl_jfo.py``) of the factored matrix, which is
+        ``parts`` with the negligible asperity couplings dropped
+        (:data:`JFO_COUPLING_DROP_FRACTION`; 0: ``parts`` exactly). The factored parts are
+        ``self.schur["parts"]`` (the chord row updates replace rows of that matrix).
         """
         top, kernel = parts.top, parts.kernel
         n = top.shape[0] - 1
         a, d, g = parts.pivot_q, parts.pivot_theta, parts.asperity_slope
         cav = np.abs(d) < JFO_SCHUR_PIVOT_THRESHOLD * np.abs(a)
+        if JFO_COUPLING_DROP_FRACTION > 0.0:  # negligible couplings out of the factored matrix
+            weak = np.abs(g) * np.max(np.abs(kernel), axis=1) < JFO_COUPLING_DROP_FRACTION * np.abs(
+                np.where(cav, a, d)
+            )
+            if weak.any():
+                g = np.where(weak, 0.0, g)
+                parts = dataclasses.replace(parts, asperity_slope=g)  # what is factored
         dense = g != 0.0  # the row is dense in Q (and has H0)
         c0 = np.flatnonzero(cav & ~dense)
         c1 = np.flatnonzero(cav & dense)
@@ -1047,7 +1087,15 @@ class LineContactDiscretisation:
         jac[-1, :n] = self.load_weights
 
     def mass_residual_converged(self, residual: np.ndarray, fields: dict, cond: _Conditions):
-        """JFO stop: the summed cell imbalances are below :data:`JFO_MASS_TOLERANCE` of the flows.
+        """JFO stop: the summed cell imbalances are below :data:`JFO_MASS_TOLERANCE` of the
+        flows."""
+        return self.mass_residual_ratio(residual, fields, cond) <= 1.0
+
+    def mass_residual_ratio(
+        self, residual: np.ndarray, fields: dict, cond: _Conditions
+    ) -> float:
+        """The summed cell imbalances over :data:`JFO_MASS_TOLERANCE` of the flows (the
+        stop of :meth:`mass_residual_converged` is ``<= 1``).
 
         The interior balances telescope: their sum is the step's mass-balance error
         (in - out - storage), so bounding ``sum |R_i|`` by the largest face flux or storage
@@ -1064,7 +1112,7 @@ class LineContactDiscretisation:
             reynolds.cell_volumes(self.spacing) * np.broadcast_to(rate, h.shape)[1:-1]
         )
         scale = max(float(np.max(np.abs(flux))), abs(storage), CORRECTION_NORM_FLOOR)
-        return float(np.sum(np.abs(residual[1 : n - 1]))) <= JFO_MASS_TOLERANCE * scale
+        return float(np.sum(np.abs(residual[1 : n - 1]))) / (JFO_MASS_TOLERANCE * scale)
 
     def _complementarity_slopes(self, fields: dict) -> tuple[np.ndarray, np.ndarray]:
         """``d phi/d P`` and ``d phi/d b`` of the complementarity rows, the end rows theta = 1."""
@@ -2101,8 +2149,10 @@ def _solve_with_fresh_complementarity(
     :data:`JFO_ROW_UPDATE_CHANGE` since the factorisation (a node crossing the corner of
     the Fischer–Burmeister function: cavitation or reformation), the stale row is replaced
     by the current one through the Woodbury formula on the factors: ``k`` more solves and a
-    ``k × k`` system. With more than :data:`JFO_ROW_UPDATE_MAX` such nodes the plain chord
-    correction is returned. Only the iteration matrix changes, not the residual or the stop.
+    ``k × k`` system (the solves ``J^-1 e_{N+i}`` are kept with the factors: a node's
+    column is solved once per factorisation). With more than :data:`JFO_ROW_UPDATE_MAX`
+    such nodes the plain chord correction is returned. Only the iteration matrix changes,
+    not the residual or the stop.
     """
     n = disc.n
     parts = factors.schur["parts"]
@@ -2116,9 +2166,16 @@ def _solve_with_fresh_complementarity(
         a_ref[changed], d_ref[changed], parts.asperity_slope[changed], changed
     )
     v = disc.complementarity_rows(fields, changed) - stale  # J_new = J + E v
-    unit = np.zeros((disc.size, changed.size))
-    unit[n + changed, np.arange(changed.size)] = 1.0
-    w = factors.solve(unit)
+    # w = J^-1 E: its column of a node depends on the factors only, so it is kept with them
+    # (the changed nodes of one factorisation's iterations are mostly the same ones)
+    columns = factors.schur.setdefault("update_columns", {})
+    missing = [i for i in changed.tolist() if i not in columns]
+    if missing:
+        unit = np.zeros((disc.size, len(missing)))
+        unit[n + np.asarray(missing), np.arange(len(missing))] = 1.0
+        for i, column in zip(missing, factors.solve(unit).T, strict=True):
+            columns[i] = column
+    w = np.column_stack([columns[i] for i in changed.tolist()])
     m = np.eye(changed.size) + v @ w
     return x0 - w @ np.linalg.solve(m, v @ x0)
 
@@ -2137,13 +2194,19 @@ def _newton_chord(
     ``theta_k = |dz_k| / |dz_{k-1}|`` the remaining error is about
     ``theta/(1-theta) |dz_k|``. A correction from a stale Jacobian that grows
     (``theta >= 1``) is discarded and the Jacobian refactored at the last good iterate; the
-    iteration budget bounds the rest, after which the caller shortens the step.
+    iteration budget bounds the rest, after which the caller shortens the step. JFO: the
+    stop needs the cell balances as well (:meth:`LineContactDiscretisation.mass_residual_ratio`);
+    after a failed check the factors are refactored unless the last contraction rate
+    predicts one more iteration meets them (:data:`JFO_MASS_KEEP_FACTORS`), and the
+    factored matrix may lack negligible asperity couplings
+    (:data:`JFO_COUPLING_DROP_FRACTION`): only the iteration matrix is approximate.
     """
     report = NewtonReport()
     z = z0.copy()
     previous = math.inf
     age = 1_000  # iterations since the factorisation in `factors` was made
     pending = False  # JFO: converged by the correction, the mass residual still to check
+    pending_rate = math.inf  # ... and the contraction rate of the iteration that got there
     evaluated = False  # r and fields are those of the current z (kept over a refactoring)
     for it in range(1, max_iterations + 1):
         if not evaluated:
@@ -2153,11 +2216,15 @@ def _newton_chord(
             report.message = "non-finite residual"
             return z, report
         if pending:
-            if disc.mass_residual_converged(r, fields, cond):
+            ratio = disc.mass_residual_ratio(r, fields, cond)
+            if ratio <= 1.0:
                 report.converged = True
                 return z, report
             pending = False
-            if age > 1:  # a fresh Jacobian meets the balances in one or two iterations
+            # a fresh Jacobian meets the balances in one or two iterations; the old one is
+            # kept when its contraction rate predicts that one more iteration meets them
+            keep = JFO_MASS_KEEP_FACTORS and pending_rate * ratio <= 1.0
+            if age > 1 and not keep:
                 factors.clear()
                 previous = math.inf
         if factors.lu is None:
@@ -2203,6 +2270,7 @@ def _newton_chord(
         ):
             if disc.jfo:  # the stop also needs the cell balances (mass) to be met
                 pending = True
+                pending_rate = theta if contracting else math.inf
                 previous = size
                 continue
             report.converged = True
