@@ -663,7 +663,7 @@ class _Factorisation:
                 g = np.where(weak, 0.0, g)
                 parts = dataclasses.replace(parts, asperity_slope=g)  # what is factored
         dense = g != 0.0  # the row is dense in Q (and has H0)
-        c0 = np.flatnonzero(cav & ~dense)
+        # c0 (cavitated, no asperity slope): diagonal, handled through y_diag below
         c1 = np.flatnonzero(cav & dense)
         fg = np.flatnonzero(~cav & dense)
         pivot = np.where(cav, a, d)  # D's diagonal
