@@ -1,10 +1,16 @@
 """Benchmark of the tribo-contact solver: one gait cycle of one compartment, and a steady solve.
 
-Run ``python benchmarks/ehl.py [--json] [--nodes N]``. Everything is timed in this one
-process, so the ratio against the dense reference implementation
-(:mod:`kneetribo.solvers.ehl_reference`) is meaningful even on a loaded machine; absolute
-times are not. BLAS threads are pinned to one before NumPy loads ("one core"), and the
-Greenwood–Tripp table is built before timing.
+Run ``python benchmarks/ehl.py [--json] [--nodes N] [--min-steps K]``. Everything is timed in
+this one process, so ratios (penalty against JFO cavitation, the steady solve against the
+dense reference implementation :mod:`kneetribo.solvers.ehl_reference`) are meaningful even
+on a loaded machine; absolute times are not. BLAS threads are pinned to one before NumPy
+loads ("one core"), and the Greenwood–Tripp table is built and each cycle run once before
+timing (best of ``--repeats``).
+
+The gait cycle (built-in example, rough, 28.3 mm contact) runs at the package's default
+settings — JFO cavitation, the core grid, ``TimeSettings()`` (``min_steps`` 250, unless
+``--min-steps``) — and again with ``cavitation="penalty"``. The steady solve compares like
+with like: the reference's model (penalty cavitation, uniform grid on [-4, 4]).
 """
 
 from __future__ import annotations
@@ -24,7 +30,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--nodes", type=int, default=201, help="grid nodes (default 201)")
-    parser.add_argument("--min-steps", type=int, default=500, help="minimum time steps")
+    parser.add_argument(
+        "--min-steps", type=int, default=None, help="minimum time steps (default: TimeSettings)"
+    )
+    parser.add_argument("--repeats", type=int, default=3, help="timed cycle runs (best of)")
     parser.add_argument(
         "--reference-nodes", type=int, default=None, help="grid of the reference (default: same)"
     )
@@ -37,16 +46,25 @@ def main(argv: list[str] | None = None) -> int:
     from kneetribo.stages.tribo import TriboContactStage
 
     greenwood_tripp.f52(1.0)  # build the table outside the timings
-    stage = TriboContactStage(
-        solver=SolverSettings(nodes=args.nodes), time=TimeSettings(min_steps=args.min_steps)
+    time_settings = (
+        TimeSettings() if args.min_steps is None else TimeSettings(min_steps=args.min_steps)
     )
-    contact = stage.contact()
     cycle = gait_like_cycle()
     length = 0.0283
-
-    start = time.perf_counter()
-    result = stage.run(cycle, length)
-    cycle_wall = time.perf_counter() - start
+    cycles = {}
+    for cavitation in ("jfo", "penalty"):
+        stage = TriboContactStage(
+            solver=SolverSettings(nodes=args.nodes, cavitation=cavitation), time=time_settings
+        )
+        result = stage.run(cycle, length)  # warm-up (caches, first-call costs)
+        walls = []
+        for _ in range(args.repeats):
+            start = time.perf_counter()
+            result = stage.run(cycle, length)
+            walls.append(time.perf_counter() - start)
+        cycles[cavitation] = (min(walls), result)
+    contact = stage.contact()
+    cycle_wall, result = cycles["jfo"]
     sol = result.solution
 
     # steady: the load peak of the cycle at a typical stance entrainment speed
@@ -56,7 +74,10 @@ def main(argv: list[str] | None = None) -> int:
     for _ in range(repeats):
         # the reference solver's grid (uniform on [-4, 4]): the same discrete problem
         steady = solve_steady(
-            contact, w_peak, u_steady, SolverSettings(nodes=args.nodes, grid="uniform")
+            contact,
+            w_peak,
+            u_steady,
+            SolverSettings(nodes=args.nodes, grid="uniform", cavitation="penalty"),
         )
     steady_wall = (time.perf_counter() - start) / repeats
 
@@ -70,7 +91,11 @@ def main(argv: list[str] | None = None) -> int:
 
     out = {
         "nodes": args.nodes,
+        "cavitation": sol.settings.cavitation,
+        "min_steps": time_settings.min_steps,
         "cycle_wall_s": cycle_wall,
+        "cycle_penalty_wall_s": cycles["penalty"][0],
+        "cycle_jfo_over_penalty": cycle_wall / cycles["penalty"][0],
         "cycle_steps": int(sol.time_s.size - 1),
         "cycle_rejected_steps": int(sol.rejected_steps),
         "cycle_newton_iterations": int(sol.newton_iterations.sum()),
