@@ -176,6 +176,20 @@ def test_rigid_squeeze_film_time_step_order(knee):
     assert 1.8 < order < 2.2, (order, finals)
 
 
+def _rigid_squeeze(knee, settings, time_settings):
+    """Constant load, no entrainment, from rest at 20 um down to ~5 um (rigid cylinder)."""
+    w, h00 = knee.load_per_length_N_per_m, 20e-6
+    return solve_transient(
+        _rigid(knee),
+        [0.0, _squeeze_span(knee, h00, 5e-6, w)],
+        [w, w],
+        [0.0, 0.0],
+        settings=settings,
+        time_settings=time_settings,
+        initial_separation_m=h00,
+    )
+
+
 def test_squeeze_film_load_and_mass_balance_at_every_step(knee):
     # Pure approach: nothing cavitates, so inflow - outflow must equal the BDF2 rate of the
     # film volume at every step. The reported inlet/outlet mass flows are used here (with
@@ -185,15 +199,10 @@ def test_squeeze_film_load_and_mass_balance_at_every_step(knee):
     # Load balance: measured 1.1e-15 (the load row is linear); tol 1e-12.
     # Penalty cavitation: this file's balance (_mass_balance_error) stores the film H; the JFO
     # balance (theta H) is kneetribo.solvers.ehl_balance's, tested below and in test_ehl_jfo.py.
-    w, h00 = knee.load_per_length_N_per_m, 20e-6
-    sol = solve_transient(
-        _rigid(knee),
-        [0.0, _squeeze_span(knee, h00, 5e-6, w)],
-        [w, w],
-        [0.0, 0.0],
-        settings=SolverSettings(nodes=101, cavitation="penalty"),
-        time_settings=TimeSettings(min_steps=50, newton_tolerance=TIGHT),
-        initial_separation_m=h00,
+    sol = _rigid_squeeze(
+        knee,
+        SolverSettings(nodes=101, cavitation="penalty"),
+        TimeSettings(min_steps=50, newton_tolerance=TIGHT),
     )
     assert np.all(sol.summary.load_balance_residual[1:] < 1e-12)
     rho = sol.contact.density_kg_per_m3
@@ -216,20 +225,11 @@ def test_jfo_squeeze_film_mass_balance_at_every_step(knee):
     # The same squeeze with the default (JFO) cavitation at the default tolerances: the
     # balance of the film content theta H (kneetribo.solvers.ehl_balance.mass_balance) per
     # step. Near the ends, where P -> 0, the smoothed complementarity leaves 1 - theta ~
-    # 5e-13/P, which the stored content includes. Measured max 1.3e-8; tolerance 1e-6 (the
+    # 5e-13/P, which the stored content includes. Measured max 3.7e-9; tolerance 1e-6 (the
     # issue's bound).
     from kneetribo.solvers.ehl_balance import mass_balance
 
-    w, h00 = knee.load_per_length_N_per_m, 20e-6
-    sol = solve_transient(
-        _rigid(knee),
-        [0.0, _squeeze_span(knee, h00, 5e-6, w)],
-        [w, w],
-        [0.0, 0.0],
-        settings=SolverSettings(nodes=101),
-        time_settings=TimeSettings(min_steps=50),
-        initial_separation_m=h00,
-    )
+    sol = _rigid_squeeze(knee, SolverSettings(nodes=101), TimeSettings(min_steps=50))
     assert sol.settings.cavitation == "jfo" and sol.completed
     report = mass_balance(sol)
     assert np.nanmax(report.relative_error) < 1e-6, np.nanmax(report.relative_error)
