@@ -116,7 +116,7 @@ def test_grid_sequencing_gives_the_plain_cold_solution(
 ):
     # 801 nodes: started from the 401-node graded grid (itself from 201); the converged
     # discrete solution does not depend on the start. Measured fine-grid iterations: 3, 7
-    # and 8 (the plain cold solve: 12, 7 and 14); JFO: 6 and ?. Agreement: the penalty's two
+    # and 8 (the plain cold solve: 12, 7 and 14); JFO: 6 and 6. Agreement: the penalty's two
     # solutions agree to ~1e-12; JFO's stop (mass residual and a 1e-9 correction) to 2e-9.
     contact = request.getfixturevalue(contact_name)
     settings = replace(E.STEADY_DEFAULT_SETTINGS, nodes=801, cavitation=cavitation)
