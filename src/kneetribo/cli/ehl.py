@@ -267,6 +267,8 @@ def steady(
         "load_balance_residual": finite_or_none(s.load_balance_residual),
         "iterations": sol.newton.iterations,
         "nodes": nodes,
+        "grid": sol.settings.grid,
+        "cavitation": sol.settings.cavitation,
         "asperity_set": parameters.name if parameters else None,
     }
     if as_json:

@@ -38,6 +38,28 @@ def test_steady_json_has_the_promised_keys_and_hertz_values():
     assert out["film_parameter_central"] is None
     assert out["load_balance_residual"] < 1e-10
     assert 0 < out["min_film_thickness_m"] < out["central_film_thickness_m"]
+    assert out["cavitation"] == "jfo" and out["grid"] == "graded"  # the steady defaults
+
+
+def test_steady_takes_the_cavitation_of_the_study_unless_a_flag_says_otherwise(tmp_path):
+    # before the JFO default, `ehl steady` ignored a study's [solver] cavitation
+    study = tmp_path / "study.toml"
+    study.write_text(
+        'name = "s"\n[implant]\ncondyle_spacing_m = 0.044\n'
+        "[implant.medial]\nfemur_radius_m = 0.036\ntibia_radius_m = -0.06\n"
+        "contact_length_m = 0.028\n"
+        "[implant.lateral]\nfemur_radius_m = 0.037\ntibia_radius_m = -0.061\n"
+        "contact_length_m = 0.026\n"
+        '[solver]\ncavitation = "penalty"\n'
+        '[[subjects]]\nname = "A"\nmass_kg = 70.0\n'
+        '[[subjects.trials]]\ncompartment_loads = ["a.csv"]\n'
+    )
+    runs = {}
+    for flags in ([], ["--cavitation", "jfo"]):
+        result = CliRunner().invoke(cli, [*STEADY, "--study", str(study), *flags, "--json"])
+        assert result.exit_code == 0, result.output
+        runs[tuple(flags)] = json.loads(result.output)["cavitation"]
+    assert runs == {(): "penalty", ("--cavitation", "jfo"): "jfo"}
 
 
 def test_steady_rough_reports_film_parameter():
