@@ -1,15 +1,21 @@
 """Steady and transient mixed-EHL line-contact solver (full-system Newton, BDF2 in time).
 
-The unknowns on a uniform grid of ``N`` nodes are the total pressure ``Q = P + P_a`` at every
-node and the rigid-body separation ``H0``; everything else follows from them:
+The unknowns on a grid of ``N`` nodes (uniform, or the non-uniform ``core`` and ``graded``
+grids) are the total pressure ``Q = P + P_a`` at every node, with the default mass-conserving
+(JFO) cavitation the film content ``theta`` at every node, and the rigid-body separation
+``H0``; everything else follows from them:
 
     H   = H0 + X²/2 + K Q                       (film: rigid gap + elastic deformation)
     P_a = A F_{5/2}(H / Sigma)                  (Greenwood–Tripp asperity pressure)
     P   = Q - P_a                               (fluid pressure)
 
-and the ``N + 1`` equations are the finite-volume Reynolds balance of each interior node with
-penalty cavitation (:mod:`kneetribo.physics.reynolds`), ``P = 0`` at the two ends, and the
-load balance ``integral Q dX = W``. They are solved together by Newton's method (the
+and the equations are the finite-volume Reynolds balance of each interior node
+(:mod:`kneetribo.physics.reynolds`; the Couette and squeeze terms of ``theta H``), the
+complementarity ``P (1 - theta) = 0``, ``P >= 0``, ``theta <= 1`` per node (a smoothed
+Fischer–Burmeister function), ``P = 0`` and ``theta = 1`` at the two ends, and the load
+balance ``integral Q dX = W`` (``2N + 1``); with ``SolverSettings(cavitation="penalty")`` the
+Reynolds balances carry a penalty on negative pressure instead (Wu 1986; ``N + 1``
+unknowns, not mass conserving). They are solved together by Newton's method (the
 "full-system" approach of Habchi 2018) with the exact Jacobian
 
     dR/dQ = J_P + (J_H - J_P diag(P_a')) K,     dR/dH0 = (J_H - J_P diag(P_a')) 1,
