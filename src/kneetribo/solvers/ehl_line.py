@@ -713,64 +713,86 @@ class _Factorisation:
                 inside = (fg - o >= 0) & (fg - o < n)
                 r = fg[inside] - o
                 schur[r] -= band[r, None] * y_fg[inside]
+        idx = np.arange(n)
+        kept_of = np.where(cav, n + idx, idx)  # the kept unknown of node i ...
+        elim_of = np.where(cav, idx, n + idx)  # ... and the eliminated one
+        # the solve stacks (kept (N+1) | eliminated (N)) and permutes it into the unknowns'
+        # order with one take: order[j] is the stacked row of unknown j
+        order = np.empty(2 * n + 1, dtype=np.intp)
+        order[kept_of] = idx
+        order[elim_of] = n + 1 + idx
+        order[-1] = n
+        # everything the solve uses that depends on the factors only, made here once (the
+        # chord iteration solves several times per factorisation): the column vectors
+        # ([:, None]) and the theta bands' slices
         self.schur = {
             "parts": parts,
             "cav": cav,
             "c0_mask": (cav & ~dense).astype(float),
-            "full_mask": (~cav).astype(float),
             "c1": c1,
             "fg": fg,
-            "pivot": pivot,
-            "y_diag": y_diag,
-            "g_c1": g[c1],
-            "g_over_d_fg": g[fg] / d[fg],
+            "pivot_col": pivot[:, None],
+            "c0_mask_col": (cav & ~dense).astype(float)[:, None],
+            "full_mask_col": (~cav).astype(float)[:, None],
+            "y_diag_col": y_diag[:, None],
+            "g_c1_col": g[c1, None],
+            "g_over_d_fg_col": (g[fg] / d[fg])[:, None],
             "k_c1": k_c1,
             "k_fg": k_fg,
             "c1_lu": c1_lu,
             "y_c1": y_c1,
             "y_fg": y_fg,
-            "kept": np.where(cav, n + np.arange(n), np.arange(n)),
-            "elim": np.where(cav, np.arange(n), n + np.arange(n)),
+            # the Reynolds rows and the load row of the right-hand side
+            "top_rows": np.append(idx, 2 * n),
+            # the reduced right-hand side's theta bands: rows lo:hi, t's rows lo+o:hi+o
+            "bands": [
+                (max(0, -o), n - max(0, o), band[max(0, -o) : n - max(0, o), None], o)
+                for o, band in parts.theta.items()
+            ],
+            "order": order,
         }
         self._factorise(schur)
 
     def _solve_jfo(self, rhs: np.ndarray) -> np.ndarray:
         """The solve with :meth:`factorise_jfo`'s factors: ``y = D^-1 r_c``, the Schur
-        system for the kept unknowns, ``x_elim = y - Y x_kept``."""
+        system for the kept unknowns, ``x_elim = y - Y x_kept``.
+
+        The operations (and the shapes of the products: the same BLAS calls) are those of
+        the plain form, so the result is the same to the bit; what depends on the factors
+        only is precomputed by :meth:`factorise_jfo`.
+        """
         s = self.schur
-        parts = s["parts"]
-        top = parts.top
+        top = s["parts"].top
         n = top.shape[0] - 1
         vector = rhs.ndim == 1
         rhs = rhs.reshape(rhs.shape[0], -1)
+        m = rhs.shape[1]
+        # the stacked solution (kept unknowns, N + 1 | eliminated, N): y is its lower part
+        stacked = np.empty((2 * n + 1, m))
+        y = stacked[n + 1 :]
         r_c = rhs[n : 2 * n]
-        y = r_c / s["pivot"][:, None]
-        q = np.zeros((n + 1, rhs.shape[1]))  # y on the cavitated nodes (eliminated Q), H0: 0
-        np.multiply(y, s["c0_mask"][:, None], out=q[:n])
+        np.divide(r_c, s["pivot_col"], out=y)
+        q = np.zeros((n + 1, m))  # y on the cavitated nodes (eliminated Q), H0: 0
+        np.multiply(y, s["c0_mask_col"], out=q[:n])
         c1, fg = s["c1"], s["fg"]
         if c1.size:
-            rhs_c1 = r_c[c1] + s["g_c1"][:, None] * (s["k_c1"] @ q[:n])
+            rhs_c1 = r_c[c1] + s["g_c1_col"] * (s["k_c1"] @ q[:n])
             y[c1] = q[c1] = _getrs(*s["c1_lu"], rhs_c1, overwrite_b=True)[0]
         if fg.size:
-            y[fg] += s["g_over_d_fg"][:, None] * (s["k_fg"] @ q[:n])
-        t = y * s["full_mask"][:, None]  # the eliminated theta (full-film nodes)
-        reduced = np.empty((n + 1, rhs.shape[1]))
-        reduced[:n] = rhs[:n]
-        reduced[n] = rhs[-1]
+            y[fg] += s["g_over_d_fg_col"] * (s["k_fg"] @ q[:n])
+        t = y * s["full_mask_col"]  # the eliminated theta (full-film nodes)
+        reduced = rhs.take(s["top_rows"], axis=0)
         reduced -= top @ q
-        for o, band in parts.theta.items():
-            lo, hi = max(0, -o), n - max(0, o)
-            reduced[lo:hi] -= band[lo:hi, None] * t[lo + o : hi + o]
+        for lo, hi, band, o in s["bands"]:
+            reduced[lo:hi] -= band * t[lo + o : hi + o]
         kept = self._solve(reduced)
-        y -= s["y_diag"][:, None] * kept[:n]
+        y -= s["y_diag_col"] * kept[:n]
         if c1.size:
             y[c1] -= s["y_c1"] @ kept
         if fg.size:
             y[fg] -= s["y_fg"] @ kept
-        x = np.empty(rhs.shape)
-        x[s["kept"]] = kept[:n]
-        x[s["elim"]] = y
-        x[-1] = kept[n]
+        stacked[: n + 1] = kept
+        x = stacked.take(s["order"], axis=0)
         return x[:, 0] if vector else x
 
 
