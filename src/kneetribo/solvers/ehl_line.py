@@ -2177,27 +2177,44 @@ def _solve_with_fresh_complementarity(
     not the residual or the stop.
     """
     n = disc.n
-    parts = factors.schur["parts"]
+    schur = factors.schur
+    parts = schur["parts"]
     a_ref, d_ref = parts.pivot_q, parts.pivot_theta
-    a_new, d_new = disc.complementarity_pivots(fields)
+    # the slopes once for the pivots and the rows (complementarity_pivots and
+    # complementarity_rows each derive them), with those methods' arithmetic
+    fb_p, fb_b = disc._complementarity_slopes(fields)
+    dpa = fields["dpa"]
+    a_new, d_new = fb_p * (1.0 - dpa * np.diagonal(disc.kernel)), -fb_b
     changed = np.flatnonzero(np.abs(a_new - a_ref) + np.abs(d_new - d_ref) > JFO_ROW_UPDATE_CHANGE)
     x0 = factors.solve(r)
     if changed.size == 0 or changed.size > JFO_ROW_UPDATE_MAX:
         return x0
-    stale = disc.complementarity_rows_of(
-        a_ref[changed], d_ref[changed], parts.asperity_slope[changed], changed
-    )
-    v = disc.complementarity_rows(fields, changed) - stale  # J_new = J + E v
+    # J_new = J + E v: v = complementarity_rows(fields, changed) less the stale rows
+    # (complementarity_rows_of the factored parts), made directly as their difference entry
+    # by entry (off the rows' nonzeros both are 0, and 0 - 0 is the 0 of the difference)
+    fb_p, dpa = fb_p[changed], dpa[changed]
+    slope, slope_ref = fb_p * dpa, parts.asperity_slope[changed]
+    kernel_rows = disc.kernel[changed]
+    k = np.arange(changed.size)
+    v = np.zeros((changed.size, disc.size))
+    np.subtract(-slope[:, None] * kernel_rows, -slope_ref[:, None] * kernel_rows, out=v[:, :n])
+    v[k, changed] = (fb_p - slope * kernel_rows[k, changed]) - a_ref[changed]
+    v[k, n + changed] = -fb_b[changed] - d_ref[changed]
+    v[:, -1] = -slope - -slope_ref
     # w = J^-1 E: its column of a node depends on the factors only, so it is kept with them
-    # (the changed nodes of one factorisation's iterations are mostly the same ones)
-    columns = factors.schur.setdefault("update_columns", {})
-    missing = [i for i in changed.tolist() if i not in columns]
-    if missing:
-        unit = np.zeros((disc.size, len(missing)))
-        unit[n + np.asarray(missing), np.arange(len(missing))] = 1.0
-        for i, column in zip(missing, factors.solve(unit).T, strict=True):
-            columns[i] = column
-    w = np.column_stack([columns[i] for i in changed.tolist()])
+    # (the changed nodes of one factorisation's iterations are mostly the same ones), in a
+    # (2N+1) x N array (column i: node i's) that the columns of w are taken from
+    if "update_columns" not in schur:
+        schur["update_columns"] = np.empty((disc.size, n))
+        schur["update_known"] = np.zeros(n, dtype=bool)
+    columns, known = schur["update_columns"], schur["update_known"]
+    missing = changed[~known[changed]]
+    if missing.size:
+        unit = np.zeros((disc.size, missing.size))
+        unit[n + missing, np.arange(missing.size)] = 1.0
+        columns[:, missing] = factors.solve(unit)
+        known[missing] = True
+    w = columns.take(changed, axis=1)
     m = np.eye(changed.size) + v @ w
     return x0 - w @ np.linalg.solve(m, v @ x0)
 
