@@ -171,7 +171,9 @@ def f52_with_derivative(film_parameter) -> tuple[np.ndarray, np.ndarray]:
     np.fmax(cell, 0.0, out=cell)
     np.fmin(cell, last - 1, out=cell)
     t = u - cell
-    np.clip(t, 0.0, 1.0, out=t)
+    # clip to [0, 1] as np.clip does (max, then min) but without np.clip's Python wrapper
+    np.maximum(t, 0.0, out=t)
+    np.minimum(t, 1.0, out=t)
     i = cell.astype(np.intp)
     c1, c3 = table.c1.take(i), table.c3.take(i)
     log_f = c3 * t

@@ -264,7 +264,8 @@ def jfo_cell_residual(
     (``theta < 1`` in a cavitated zone, where ``P = 0``), the Poiseuille term the pressure.
     ``content_rate`` is ``d(theta H)/dT`` at the nodes.
     """
-    h3_face = 0.5 * (film[:-1] ** 3 + film[1:] ** 3)
+    h3 = film**3  # per node, as in face_flux (the same numbers as per face end)
+    h3_face = 0.5 * (h3[:-1] + h3[1:])
     flux = eps * h3_face * (pressure[1:] - pressure[:-1]) / spacing - entrainment * (
         jfo_couette_face_film(film, content, entrainment, spacing)
     )

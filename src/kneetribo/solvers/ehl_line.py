@@ -584,6 +584,7 @@ class _Factorisation:
         self.row_scale: np.ndarray | None = None
         #: JFO Schur complement (:meth:`factorise_jfo`): the arrays of the elimination, or None
         self.schur: dict[str, np.ndarray] | None = None
+        self._row_max: tuple[np.ndarray, np.ndarray] | None = None  # _kernel_row_max's
 
     def factorise(self, jac: np.ndarray) -> None:
         self.schur = None
@@ -623,6 +624,13 @@ class _Factorisation:
         self.lu = None
         self.schur = None
 
+    def _kernel_row_max(self, kernel: np.ndarray) -> np.ndarray:
+        """``max_j |K_ij|``, kept for the last kernel (the discretisation's: fixed, and the
+        same array at every factorisation of a solve)."""
+        if self._row_max is None or self._row_max[0] is not kernel:
+            self._row_max = (kernel, np.max(np.abs(kernel), axis=1))
+        return self._row_max[1]
+
     # -- JFO: the film content eliminated per node (a pivoted Schur complement) -----------
     def factorise_jfo(self, parts: _JfoJacobian) -> None:
         """Factors of the JFO Jacobian (2N+1) through an N+1 Schur complement.
@@ -655,9 +663,10 @@ class _Factorisation:
         n = top.shape[0] - 1
         a, d, g = parts.pivot_q, parts.pivot_theta, parts.asperity_slope
         cav = np.abs(d) < JFO_SCHUR_PIVOT_THRESHOLD * np.abs(a)
+        pivot = np.where(cav, a, d)  # D's diagonal
         if JFO_COUPLING_DROP_FRACTION > 0.0:  # negligible couplings out of the factored matrix
-            weak = np.abs(g) * np.max(np.abs(kernel), axis=1) < JFO_COUPLING_DROP_FRACTION * np.abs(
-                np.where(cav, a, d)
+            weak = np.abs(g) * self._kernel_row_max(kernel) < JFO_COUPLING_DROP_FRACTION * np.abs(
+                pivot
             )
             if weak.any():
                 g = np.where(weak, 0.0, g)
@@ -666,13 +675,14 @@ class _Factorisation:
         # c0 (cavitated, no asperity slope): diagonal, handled through y_diag below
         c1 = np.flatnonzero(cav & dense)
         fg = np.flatnonzero(~cav & dense)
-        pivot = np.where(cav, a, d)  # D's diagonal
         with np.errstate(divide="ignore", invalid="ignore"):  # the other side's pivot: unused
-            y_diag = np.where(cav, d / a, a / d)  # Y's diagonal (c0, full); 0 on c1
+            # each quotient once (-d/a is -(d/a) to the bit: division rounds sign-symmetrically)
+            d_over_a, a_over_d = d / a, a / d
+            y_diag = np.where(cav, d_over_a, a_over_d)  # Y's diagonal (c0, full); 0 on c1
             # S's columns: top's scaled by 1 (Q kept: full, H0), -d/a (c0), 0 (c1) ...
-            w_q = np.where(cav, -d / a, 1.0)
+            w_q = np.where(cav, -d_over_a, 1.0)
             # ... T's by 1 (theta kept: cavitated), -a/d (full)
-            w_theta = np.where(cav, 1.0, -a / d)
+            w_theta = np.where(cav, 1.0, -a_over_d)
         y_diag[c1] = 0.0
         w_q[c1] = 0.0
         schur = top * np.append(w_q, 1.0)
@@ -1125,7 +1135,8 @@ class LineContactDiscretisation:
         """
         n = self.n
         h, p, theta = fields["h"], fields["p"], fields["theta"]
-        h3_face = 0.5 * (h[:-1] ** 3 + h[1:] ** 3)
+        h3 = h**3  # per node (the same numbers as per face end)
+        h3_face = 0.5 * (h3[:-1] + h3[1:])
         flux = self.eps * h3_face * np.diff(p) / self.spacing - cond.entrainment * (
             reynolds.jfo_couette_face_film(h, theta, cond.entrainment, self.spacing)
         )
