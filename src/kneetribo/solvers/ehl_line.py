@@ -50,6 +50,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import sparse
 from scipy.linalg import LinAlgWarning
+from scipy.linalg.lapack import dgesv as _gesv
 from scipy.linalg.lapack import dgetrf as _getrf
 from scipy.linalg.lapack import dgetrs as _getrs
 
@@ -2227,7 +2228,12 @@ def _solve_with_fresh_complementarity(
         known[missing] = True
     w = columns.take(changed, axis=1)
     m = np.eye(changed.size) + v @ w
-    return x0 - w @ np.linalg.solve(m, v @ x0)
+    # the k x k system by LAPACK gesv directly (what np.linalg.solve calls, the same
+    # solution to the bit, without its argument handling: ~5 us of a ~10 us call)
+    solution, info = _gesv(m, v @ x0)[2:]
+    if info > 0:
+        raise np.linalg.LinAlgError("Singular matrix")
+    return x0 - w @ solution
 
 
 def _newton_chord(
