@@ -280,13 +280,12 @@ def _face_bands(c: np.ndarray, n: int) -> dict[int, np.ndarray]:
     rows = slice(1, n - 1)
     right, left = c[1:], c[:-1]
     out = {o: np.zeros(n) for o in (-2, -1, 0, 1, 2)}
-    for o in (-2, -1, 0, 1, 2):
-        value = np.zeros(n - 2)
-        if -1 <= o <= 2:
-            value += right[:, o + 1]
-        if -1 <= o + 1 <= 2:
-            value -= left[:, o + 2]
-        out[o][rows] = value
+    # out[o][rows] = (0 + right[:, o + 1]) - left[:, o + 2], written in place: the same
+    # operations (0 + x: a -0 becomes +0) as accumulating into a zero array
+    np.subtract(0.0, left[:, 0], out=out[-2][rows])
+    for o in (-1, 0, 1):
+        np.subtract(np.add(0.0, right[:, o + 1]), left[:, o + 2], out=out[o][rows])
+    np.add(0.0, right[:, 3], out=out[2][rows])
     out[-2][1] = 0.0
     out[2][n - 2] = 0.0
     return out

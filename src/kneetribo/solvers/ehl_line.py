@@ -1151,8 +1151,8 @@ class LineContactDiscretisation:
     def _complementarity_slopes(self, fields: dict) -> tuple[np.ndarray, np.ndarray]:
         """``d phi/d P`` and ``d phi/d b`` of the complementarity rows, the end rows theta = 1."""
         fb_p, fb_b = fields["fb_p"].copy(), fields["fb_b"].copy()
-        fb_p[[0, -1]] = 0.0  # the end rows are theta = 1
-        fb_b[[0, -1]] = -1.0
+        fb_p[0] = fb_p[-1] = 0.0  # the end rows are theta = 1
+        fb_b[0] = fb_b[-1] = -1.0
         return fb_p, fb_b
 
     def complementarity_pivots(self, fields: dict) -> tuple[np.ndarray, np.ndarray]:
