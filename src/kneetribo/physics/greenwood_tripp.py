@@ -188,16 +188,18 @@ def f52_with_derivative(film_parameter) -> tuple[np.ndarray, np.ndarray]:
     dlog_f *= t
     dlog_f += c1
     dlog_f /= table.step
-    below = u < 0.0
-    if below.any():
+    # "any u < 0" as fmin's reduction (which skips NaNs, as the comparison does): one call
+    # (none for an empty array, which the reduction has no value for)
+    if u.size and np.fmin.reduce(u, axis=None) < 0.0:
+        below = u < 0.0
         # linear extrapolation of log F keeps F positive, smooth and monotone
         log_f = np.where(below, table.log_f[0] + (lam - table.lam0) * table.dlog_f[0], log_f)
         dlog_f = np.where(below, table.dlog_f[0], dlog_f)
     value = np.exp(log_f, out=log_f)
     derivative = dlog_f
     derivative *= value
-    above = u > last
-    if above.any():
+    if u.size and np.fmax.reduce(u, axis=None) > last:  # "any u > last" (NaNs skipped), as above
+        above = u > last
         value[above] = 0.0
         derivative[above] = 0.0
     if scalar:
