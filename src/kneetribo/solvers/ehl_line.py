@@ -787,7 +787,8 @@ class _Factorisation:
         np.multiply(y, s["c0_mask_col"], out=q[:n])
         c1, fg = s["c1"], s["fg"]
         if c1.size:
-            rhs_c1 = r_c[c1] + s["g_c1_col"] * (s["k_c1"] @ q[:n])
+            rhs_c1 = s["g_c1_col"] * (s["k_c1"] @ q[:n])
+            rhs_c1 += r_c[c1]  # r_c[c1] + that (addition commutes, to the bit)
             y[c1] = q[c1] = _getrs(*s["c1_lu"], rhs_c1, overwrite_b=True)[0]
         if fg.size:
             y[fg] += s["g_over_d_fg_col"] * (s["k_fg"] @ q[:n])
@@ -2307,8 +2308,13 @@ def _newton_chord(
         if thinning.any():
             limit = -FILM_THINNING_LIMIT * film[thinning] / film_change[thinning]
             damping = min(1.0, float(limit.min()))
-        z_new = z - damping * dz
-        size = disc.correction_norm(dz, z_new, float((film + damping * film_change).min()))
+        if damping == 1.0:  # the undamped step (most): 1.0 * x is x, to the bit
+            z_new = z - dz
+            thinnest = float((film + film_change).min())
+        else:
+            z_new = z - damping * dz
+            thinnest = float((film + damping * film_change).min())
+        size = disc.correction_norm(dz, z_new, thinnest)
         report.iterations = it
         report.last_correction = size
         theta = size / previous if math.isfinite(previous) else math.nan
