@@ -332,6 +332,10 @@ class NewtonReport:
     last_correction: float = math.inf
     message: str = ""
     coarse_iterations: int = 0
+    #: the residual's fields (:meth:`LineContactDiscretisation.residual`) at the returned
+    #: state when the solve evaluated them there (the JFO chord stop does), else None: the
+    #: caller's film, asperity pressure and film content of that state without recomputing
+    state_fields: dict | None = field(default=None, repr=False, compare=False)
 
 
 # -- numerical constants (dimensionless; values unchanged from the tuned literals) -----------
@@ -951,11 +955,17 @@ class LineContactDiscretisation:
             return unknowns[self.n : 2 * self.n]
         return np.ones(self.n)
 
-    def mass_film(self, unknowns: np.ndarray) -> np.ndarray:
-        """The film whose rate is the squeeze term: ``H`` (penalty) or ``theta H`` (JFO)."""
+    def mass_film(self, unknowns: np.ndarray, fields: dict | None = None) -> np.ndarray:
+        """The film whose rate is the squeeze term: ``H`` (penalty) or ``theta H`` (JFO).
+
+        ``fields``: :meth:`residual`'s at ``unknowns`` if at hand (its ``h`` is
+        :meth:`film`'s, its ``theta`` :meth:`content`'s: the same numbers).
+        """
+        film = self.film(unknowns) if fields is None else fields["h"]
         if self.jfo:
-            return self.content(unknowns) * self.film(unknowns)
-        return self.film(unknowns)
+            content = self.content(unknowns) if fields is None else fields["theta"]
+            return content * film
+        return film
 
     def state(
         self, pressure: np.ndarray, separation: float, content: np.ndarray | None = None
@@ -2276,6 +2286,7 @@ def _newton_chord(
             ratio = disc.mass_residual_ratio(r, fields, cond)
             if ratio <= 1.0:
                 report.converged = True
+                report.state_fields = fields  # those of z
                 return z, report
             pending = False
             # a fresh Jacobian meets the balances in one or two iterations; the old one is
@@ -2344,6 +2355,7 @@ def _newton_chord(
         r, fields = disc.residual(z, cond)
         if np.all(np.isfinite(r)) and disc.mass_residual_converged(r, fields, cond):
             report.converged = True
+            report.state_fields = fields  # those of z
             return z, report
     report.message = f"no convergence in {max_iterations} simplified-Newton iterations"
     return z, report
@@ -2472,24 +2484,34 @@ def _bdf_coefficients(dt: float, dt_previous: float | None) -> tuple[float, floa
 
 
 def _local_error_norm(
-    disc: LineContactDiscretisation, corrected: np.ndarray, predicted: np.ndarray
+    disc: LineContactDiscretisation,
+    corrected: np.ndarray,
+    predicted: np.ndarray,
+    corrected_fields: dict | None = None,
 ) -> float:
     """Relative RMS difference of pressure and film (loaded zone) between two states.
 
     RMS rather than maximum norms: the cavitation boundary moves node by node, so the
     pressure at single nodes next to it is not smooth in time, and a max-norm error estimate
     there would force needlessly small steps without making the fields more accurate.
+    ``corrected_fields``: the residual's fields at ``corrected`` if at hand (their film and
+    asperity pressure are the ones computed here otherwise, to the bit).
     """
     q = corrected[: disc.n]
     loaded = q > LOADED_ZONE_FRACTION * np.max(q)
-    film_c, film_p = disc.film(corrected), disc.film(predicted)
+    if corrected_fields is None:
+        film_c = disc.film(corrected)
+        asperity_c = disc.asperity(film_c)[0]
+    else:
+        film_c, asperity_c = corrected_fields["h"], corrected_fields["pa"]
+    film_p = disc.film(predicted)
     h_c, h_p = film_c[loaded], film_p[loaded]
     q_norm = np.linalg.norm(q)
     q_err = np.linalg.norm(q - predicted[: disc.n]) / q_norm
     h_err = np.linalg.norm(h_c - h_p) / np.linalg.norm(h_c)
     # the fluid/asperity split of a smooth total pressure can oscillate on its own where the
     # asperities carry most of the load, so the fluid pressure is checked separately
-    p_c = q - disc.asperity(film_c)[0]
+    p_c = q - asperity_c
     p_p = predicted[: disc.n] - disc.asperity(film_p)[0]
     p_err = np.linalg.norm(p_c - p_p) / q_norm
     if disc.jfo and JFO_CONTENT_ERROR_WEIGHT > 0:  # theta (O(1)), RMS: the fronts move in it

@@ -396,7 +396,7 @@ class TransientStepper:
             return False
         error_ratio = 0.0
         if ts.adaptive and len(history_states) >= 3:
-            error = _ehl._local_error_norm(disc, z_new, extrapolated)
+            error = _ehl._local_error_norm(disc, z_new, extrapolated, rep.state_fields)
             error_ratio = MILNE_FACTOR * error / ts.relative_tolerance
             if error_ratio > 1.0 and dt > self.dt_min:
                 hist.rejected += 1
@@ -436,7 +436,7 @@ class TransientStepper:
         hist = self.history
         hist.times.append(t_new)
         hist.states.append(z_new)
-        hist.films.append(self.disc.mass_film(z_new))
+        hist.films.append(self.disc.mass_film(z_new, rep.state_fields))
         hist.iterations.append(rep.iterations)
         hist.factorisations.append(rep.factorisations)
         hist.dt_previous = hist.dt
