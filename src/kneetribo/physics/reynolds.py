@@ -264,11 +264,24 @@ def jfo_cell_residual(
     (``theta < 1`` in a cavitated zone, where ``P = 0``), the Poiseuille term the pressure.
     ``content_rate`` is ``d(theta H)/dT`` at the nodes.
     """
+    flux = jfo_face_flux(pressure, film, content, spacing, eps, entrainment)
+    return jfo_cell_balance(flux, content_rate, spacing)
+
+
+def jfo_face_flux(
+    pressure, film, content, spacing: float, eps: float, entrainment: float
+) -> np.ndarray:
+    """The N-1 face fluxes ``Phi = eps <H³> dP/dX - U (theta H)_face`` of
+    :func:`jfo_cell_residual`."""
     h3 = film**3  # per node, as in face_flux (the same numbers as per face end)
     h3_face = 0.5 * (h3[:-1] + h3[1:])
-    flux = eps * h3_face * (pressure[1:] - pressure[:-1]) / spacing - entrainment * (
+    return eps * h3_face * (pressure[1:] - pressure[:-1]) / spacing - entrainment * (
         jfo_couette_face_film(film, content, entrainment, spacing)
     )
+
+
+def jfo_cell_balance(flux: np.ndarray, content_rate, spacing) -> np.ndarray:
+    """:func:`jfo_cell_residual` from the face fluxes (:func:`jfo_face_flux`)."""
     return flux[1:] - flux[:-1] - cell_volumes(spacing) * content_rate[1:-1]
 
 

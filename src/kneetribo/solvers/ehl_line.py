@@ -997,15 +997,10 @@ class LineContactDiscretisation:
             n = self.n
             theta = unknowns[n : 2 * n]
             rate = cond.rate_coefficient * theta * h + cond.rate_history
-            r[1 : n - 1] = reynolds.jfo_cell_residual(
-                p,
-                h,
-                theta,
-                rate,  # an (N,) array: h is
-                self.spacing,
-                self.eps,
-                cond.entrainment,
-            )
+            # reynolds.jfo_cell_residual in its two parts, the fluxes kept for the mass stop
+            # (mass_residual_ratio)
+            flux = reynolds.jfo_face_flux(p, h, theta, self.spacing, self.eps, cond.entrainment)
+            r[1 : n - 1] = reynolds.jfo_cell_balance(flux, rate, self.spacing)  # rate: (N,)
             r[0], r[n - 1] = p[0], p[-1]
             fb, fb_p, fb_b = reynolds.fischer_burmeister(p, 1.0 - theta)
             r[n : 2 * n] = fb
@@ -1019,6 +1014,8 @@ class LineContactDiscretisation:
                 "theta": theta,
                 "fb_p": fb_p,
                 "fb_b": fb_b,
+                "flux": flux,
+                "rate": rate,
             }
         if self.contact.lubricated:
             rate = cond.rate_coefficient * h + cond.rate_history
@@ -1147,12 +1144,11 @@ class LineContactDiscretisation:
         """
         n = self.n
         h, p, theta = fields["h"], fields["p"], fields["theta"]
-        h3 = h**3  # per node (the same numbers as per face end)
-        h3_face = 0.5 * (h3[:-1] + h3[1:])
-        flux = self.eps * h3_face * np.diff(p) / self.spacing - cond.entrainment * (
-            reynolds.jfo_couette_face_film(h, theta, cond.entrainment, self.spacing)
-        )
-        rate = cond.rate_coefficient * theta * h + cond.rate_history
+        if "flux" in fields:  # the residual's (of the same state and conditions)
+            flux, rate = fields["flux"], fields["rate"]
+        else:
+            flux = reynolds.jfo_face_flux(p, h, theta, self.spacing, self.eps, cond.entrainment)
+            rate = cond.rate_coefficient * theta * h + cond.rate_history
         storage = np.sum(
             reynolds.cell_volumes(self.spacing) * np.broadcast_to(rate, h.shape)[1:-1]
         )
