@@ -171,7 +171,9 @@ def f52_with_derivative(film_parameter) -> tuple[np.ndarray, np.ndarray]:
     np.fmax(cell, 0.0, out=cell)
     np.fmin(cell, last - 1, out=cell)
     t = u - cell
-    np.clip(t, 0.0, 1.0, out=t)
+    # clip to [0, 1] as np.clip does (max, then min) but without np.clip's Python wrapper
+    np.maximum(t, 0.0, out=t)
+    np.minimum(t, 1.0, out=t)
     i = cell.astype(np.intp)
     c1, c3 = table.c1.take(i), table.c3.take(i)
     log_f = c3 * t
@@ -186,16 +188,18 @@ def f52_with_derivative(film_parameter) -> tuple[np.ndarray, np.ndarray]:
     dlog_f *= t
     dlog_f += c1
     dlog_f /= table.step
-    below = u < 0.0
-    if below.any():
+    # "any u < 0" as fmin's reduction (which skips NaNs, as the comparison does): one call
+    # (none for an empty array, which the reduction has no value for)
+    if u.size and np.fmin.reduce(u, axis=None) < 0.0:
+        below = u < 0.0
         # linear extrapolation of log F keeps F positive, smooth and monotone
         log_f = np.where(below, table.log_f[0] + (lam - table.lam0) * table.dlog_f[0], log_f)
         dlog_f = np.where(below, table.dlog_f[0], dlog_f)
     value = np.exp(log_f, out=log_f)
     derivative = dlog_f
     derivative *= value
-    above = u > last
-    if above.any():
+    if u.size and np.fmax.reduce(u, axis=None) > last:  # "any u > last" (NaNs skipped), as above
+        above = u > last
         value[above] = 0.0
         derivative[above] = 0.0
     if scalar:

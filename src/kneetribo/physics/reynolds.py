@@ -264,10 +264,24 @@ def jfo_cell_residual(
     (``theta < 1`` in a cavitated zone, where ``P = 0``), the Poiseuille term the pressure.
     ``content_rate`` is ``d(theta H)/dT`` at the nodes.
     """
-    h3_face = 0.5 * (film[:-1] ** 3 + film[1:] ** 3)
-    flux = eps * h3_face * (pressure[1:] - pressure[:-1]) / spacing - entrainment * (
+    flux = jfo_face_flux(pressure, film, content, spacing, eps, entrainment)
+    return jfo_cell_balance(flux, content_rate, spacing)
+
+
+def jfo_face_flux(
+    pressure, film, content, spacing: float, eps: float, entrainment: float
+) -> np.ndarray:
+    """The N-1 face fluxes ``Phi = eps <H³> dP/dX - U (theta H)_face`` of
+    :func:`jfo_cell_residual`."""
+    h3 = film**3  # per node, as in face_flux (the same numbers as per face end)
+    h3_face = 0.5 * (h3[:-1] + h3[1:])
+    return eps * h3_face * (pressure[1:] - pressure[:-1]) / spacing - entrainment * (
         jfo_couette_face_film(film, content, entrainment, spacing)
     )
+
+
+def jfo_cell_balance(flux: np.ndarray, content_rate, spacing) -> np.ndarray:
+    """:func:`jfo_cell_residual` from the face fluxes (:func:`jfo_face_flux`)."""
     return flux[1:] - flux[:-1] - cell_volumes(spacing) * content_rate[1:-1]
 
 
@@ -279,13 +293,12 @@ def _face_bands(c: np.ndarray, n: int) -> dict[int, np.ndarray]:
     rows = slice(1, n - 1)
     right, left = c[1:], c[:-1]
     out = {o: np.zeros(n) for o in (-2, -1, 0, 1, 2)}
-    for o in (-2, -1, 0, 1, 2):
-        value = np.zeros(n - 2)
-        if -1 <= o <= 2:
-            value += right[:, o + 1]
-        if -1 <= o + 1 <= 2:
-            value -= left[:, o + 2]
-        out[o][rows] = value
+    # out[o][rows] = (0 + right[:, o + 1]) - left[:, o + 2], written in place: the same
+    # operations (0 + x: a -0 becomes +0) as accumulating into a zero array
+    np.subtract(0.0, left[:, 0], out=out[-2][rows])
+    for o in (-1, 0, 1):
+        np.subtract(np.add(0.0, right[:, o + 1]), left[:, o + 2], out=out[o][rows])
+    np.add(0.0, right[:, 3], out=out[2][rows])
     out[-2][1] = 0.0
     out[2][n - 2] = 0.0
     return out

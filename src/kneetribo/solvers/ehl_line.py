@@ -56,6 +56,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import sparse
 from scipy.linalg import LinAlgWarning
+from scipy.linalg.lapack import dgesv as _gesv
 from scipy.linalg.lapack import dgetrf as _getrf
 from scipy.linalg.lapack import dgetrs as _getrs
 
@@ -337,6 +338,10 @@ class NewtonReport:
     last_correction: float = math.inf
     message: str = ""
     coarse_iterations: int = 0
+    #: the residual's fields (:meth:`LineContactDiscretisation.residual`) at the returned
+    #: state when the solve evaluated them there (the JFO chord stop does), else None: the
+    #: caller's film, asperity pressure and film content of that state without recomputing
+    state_fields: dict | None = field(default=None, repr=False, compare=False)
 
 
 # -- numerical constants (dimensionless; values unchanged from the tuned literals) -----------
@@ -590,6 +595,7 @@ class _Factorisation:
         self.row_scale: np.ndarray | None = None
         #: JFO Schur complement (:meth:`factorise_jfo`): the arrays of the elimination, or None
         self.schur: dict[str, np.ndarray] | None = None
+        self._row_max: tuple[np.ndarray, np.ndarray] | None = None  # _kernel_row_max's
 
     def factorise(self, jac: np.ndarray) -> None:
         self.schur = None
@@ -629,6 +635,13 @@ class _Factorisation:
         self.lu = None
         self.schur = None
 
+    def _kernel_row_max(self, kernel: np.ndarray) -> np.ndarray:
+        """``max_j |K_ij|``, kept for the last kernel (the discretisation's: fixed, and the
+        same array at every factorisation of a solve)."""
+        if self._row_max is None or self._row_max[0] is not kernel:
+            self._row_max = (kernel, np.max(np.abs(kernel), axis=1))
+        return self._row_max[1]
+
     # -- JFO: the film content eliminated per node (a pivoted Schur complement) -----------
     def factorise_jfo(self, parts: _JfoJacobian) -> None:
         """Factors of the JFO Jacobian (2N+1) through an N+1 Schur complement.
@@ -661,9 +674,10 @@ class _Factorisation:
         n = top.shape[0] - 1
         a, d, g = parts.pivot_q, parts.pivot_theta, parts.asperity_slope
         cav = np.abs(d) < JFO_SCHUR_PIVOT_THRESHOLD * np.abs(a)
+        pivot = np.where(cav, a, d)  # D's diagonal
         if JFO_COUPLING_DROP_FRACTION > 0.0:  # negligible couplings out of the factored matrix
-            weak = np.abs(g) * np.max(np.abs(kernel), axis=1) < JFO_COUPLING_DROP_FRACTION * np.abs(
-                np.where(cav, a, d)
+            weak = np.abs(g) * self._kernel_row_max(kernel) < JFO_COUPLING_DROP_FRACTION * np.abs(
+                pivot
             )
             if weak.any():
                 g = np.where(weak, 0.0, g)
@@ -672,13 +686,14 @@ class _Factorisation:
         # c0 (cavitated, no asperity slope): diagonal, handled through y_diag below
         c1 = np.flatnonzero(cav & dense)
         fg = np.flatnonzero(~cav & dense)
-        pivot = np.where(cav, a, d)  # D's diagonal
         with np.errstate(divide="ignore", invalid="ignore"):  # the other side's pivot: unused
-            y_diag = np.where(cav, d / a, a / d)  # Y's diagonal (c0, full); 0 on c1
+            # each quotient once (-d/a is -(d/a) to the bit: division rounds sign-symmetrically)
+            d_over_a, a_over_d = d / a, a / d
+            y_diag = np.where(cav, d_over_a, a_over_d)  # Y's diagonal (c0, full); 0 on c1
             # S's columns: top's scaled by 1 (Q kept: full, H0), -d/a (c0), 0 (c1) ...
-            w_q = np.where(cav, -d / a, 1.0)
+            w_q = np.where(cav, -d_over_a, 1.0)
             # ... T's by 1 (theta kept: cavitated), -a/d (full)
-            w_theta = np.where(cav, 1.0, -a / d)
+            w_theta = np.where(cav, 1.0, -a_over_d)
         y_diag[c1] = 0.0
         w_q[c1] = 0.0
         schur = top * np.append(w_q, 1.0)
@@ -719,64 +734,87 @@ class _Factorisation:
                 inside = (fg - o >= 0) & (fg - o < n)
                 r = fg[inside] - o
                 schur[r] -= band[r, None] * y_fg[inside]
+        idx = np.arange(n)
+        kept_of = np.where(cav, n + idx, idx)  # the kept unknown of node i ...
+        elim_of = np.where(cav, idx, n + idx)  # ... and the eliminated one
+        # the solve stacks (kept (N+1) | eliminated (N)) and permutes it into the unknowns'
+        # order with one take: order[j] is the stacked row of unknown j
+        order = np.empty(2 * n + 1, dtype=np.intp)
+        order[kept_of] = idx
+        order[elim_of] = n + 1 + idx
+        order[-1] = n
+        # everything the solve uses that depends on the factors only, made here once (the
+        # chord iteration solves several times per factorisation): the column vectors
+        # ([:, None]) and the theta bands' slices
         self.schur = {
             "parts": parts,
             "cav": cav,
             "c0_mask": (cav & ~dense).astype(float),
-            "full_mask": (~cav).astype(float),
             "c1": c1,
             "fg": fg,
-            "pivot": pivot,
-            "y_diag": y_diag,
-            "g_c1": g[c1],
-            "g_over_d_fg": g[fg] / d[fg],
+            "pivot_col": pivot[:, None],
+            "c0_mask_col": (cav & ~dense).astype(float)[:, None],
+            "full_mask_col": (~cav).astype(float)[:, None],
+            "y_diag_col": y_diag[:, None],
+            "g_c1_col": g[c1, None],
+            "g_over_d_fg_col": (g[fg] / d[fg])[:, None],
             "k_c1": k_c1,
             "k_fg": k_fg,
             "c1_lu": c1_lu,
             "y_c1": y_c1,
             "y_fg": y_fg,
-            "kept": np.where(cav, n + np.arange(n), np.arange(n)),
-            "elim": np.where(cav, np.arange(n), n + np.arange(n)),
+            # the Reynolds rows and the load row of the right-hand side
+            "top_rows": np.append(idx, 2 * n),
+            # the reduced right-hand side's theta bands: rows lo:hi, t's rows lo+o:hi+o
+            "bands": [
+                (max(0, -o), n - max(0, o), band[max(0, -o) : n - max(0, o), None], o)
+                for o, band in parts.theta.items()
+            ],
+            "order": order,
         }
         self._factorise(schur)
 
     def _solve_jfo(self, rhs: np.ndarray) -> np.ndarray:
         """The solve with :meth:`factorise_jfo`'s factors: ``y = D^-1 r_c``, the Schur
-        system for the kept unknowns, ``x_elim = y - Y x_kept``."""
+        system for the kept unknowns, ``x_elim = y - Y x_kept``.
+
+        The operations (and the shapes of the products: the same BLAS calls) are those of
+        the plain form, so the result is the same to the bit; what depends on the factors
+        only is precomputed by :meth:`factorise_jfo`.
+        """
         s = self.schur
-        parts = s["parts"]
-        top = parts.top
+        top = s["parts"].top
         n = top.shape[0] - 1
         vector = rhs.ndim == 1
         rhs = rhs.reshape(rhs.shape[0], -1)
+        m = rhs.shape[1]
+        # the stacked solution (kept unknowns, N + 1 | eliminated, N): y is its lower part
+        stacked = np.empty((2 * n + 1, m))
+        y = stacked[n + 1 :]
         r_c = rhs[n : 2 * n]
-        y = r_c / s["pivot"][:, None]
-        q = np.zeros((n + 1, rhs.shape[1]))  # y on the cavitated nodes (eliminated Q), H0: 0
-        np.multiply(y, s["c0_mask"][:, None], out=q[:n])
+        np.divide(r_c, s["pivot_col"], out=y)
+        q = np.zeros((n + 1, m))  # y on the cavitated nodes (eliminated Q), H0: 0
+        np.multiply(y, s["c0_mask_col"], out=q[:n])
         c1, fg = s["c1"], s["fg"]
         if c1.size:
-            rhs_c1 = r_c[c1] + s["g_c1"][:, None] * (s["k_c1"] @ q[:n])
+            rhs_c1 = s["g_c1_col"] * (s["k_c1"] @ q[:n])
+            rhs_c1 += r_c[c1]  # r_c[c1] + that (addition commutes, to the bit)
             y[c1] = q[c1] = _getrs(*s["c1_lu"], rhs_c1, overwrite_b=True)[0]
         if fg.size:
-            y[fg] += s["g_over_d_fg"][:, None] * (s["k_fg"] @ q[:n])
-        t = y * s["full_mask"][:, None]  # the eliminated theta (full-film nodes)
-        reduced = np.empty((n + 1, rhs.shape[1]))
-        reduced[:n] = rhs[:n]
-        reduced[n] = rhs[-1]
+            y[fg] += s["g_over_d_fg_col"] * (s["k_fg"] @ q[:n])
+        t = y * s["full_mask_col"]  # the eliminated theta (full-film nodes)
+        reduced = rhs.take(s["top_rows"], axis=0)
         reduced -= top @ q
-        for o, band in parts.theta.items():
-            lo, hi = max(0, -o), n - max(0, o)
-            reduced[lo:hi] -= band[lo:hi, None] * t[lo + o : hi + o]
+        for lo, hi, band, o in s["bands"]:
+            reduced[lo:hi] -= band * t[lo + o : hi + o]
         kept = self._solve(reduced)
-        y -= s["y_diag"][:, None] * kept[:n]
+        y -= s["y_diag_col"] * kept[:n]
         if c1.size:
             y[c1] -= s["y_c1"] @ kept
         if fg.size:
             y[fg] -= s["y_fg"] @ kept
-        x = np.empty(rhs.shape)
-        x[s["kept"]] = kept[:n]
-        x[s["elim"]] = y
-        x[-1] = kept[n]
+        stacked[: n + 1] = kept
+        x = stacked.take(s["order"], axis=0)
         return x[:, 0] if vector else x
 
 
@@ -923,11 +961,17 @@ class LineContactDiscretisation:
             return unknowns[self.n : 2 * self.n]
         return np.ones(self.n)
 
-    def mass_film(self, unknowns: np.ndarray) -> np.ndarray:
-        """The film whose rate is the squeeze term: ``H`` (penalty) or ``theta H`` (JFO)."""
+    def mass_film(self, unknowns: np.ndarray, fields: dict | None = None) -> np.ndarray:
+        """The film whose rate is the squeeze term: ``H`` (penalty) or ``theta H`` (JFO).
+
+        ``fields``: :meth:`residual`'s at ``unknowns`` if at hand (its ``h`` is
+        :meth:`film`'s, its ``theta`` :meth:`content`'s: the same numbers).
+        """
+        film = self.film(unknowns) if fields is None else fields["h"]
         if self.jfo:
-            return self.content(unknowns) * self.film(unknowns)
-        return self.film(unknowns)
+            content = self.content(unknowns) if fields is None else fields["theta"]
+            return content * film
+        return film
 
     def state(
         self, pressure: np.ndarray, separation: float, content: np.ndarray | None = None
@@ -959,15 +1003,10 @@ class LineContactDiscretisation:
             n = self.n
             theta = unknowns[n : 2 * n]
             rate = cond.rate_coefficient * theta * h + cond.rate_history
-            r[1 : n - 1] = reynolds.jfo_cell_residual(
-                p,
-                h,
-                theta,
-                rate,  # an (N,) array: h is
-                self.spacing,
-                self.eps,
-                cond.entrainment,
-            )
+            # reynolds.jfo_cell_residual in its two parts, the fluxes kept for the mass stop
+            # (mass_residual_ratio)
+            flux = reynolds.jfo_face_flux(p, h, theta, self.spacing, self.eps, cond.entrainment)
+            r[1 : n - 1] = reynolds.jfo_cell_balance(flux, rate, self.spacing)  # rate: (N,)
             r[0], r[n - 1] = p[0], p[-1]
             fb, fb_p, fb_b = reynolds.fischer_burmeister(p, 1.0 - theta)
             r[n : 2 * n] = fb
@@ -981,6 +1020,8 @@ class LineContactDiscretisation:
                 "theta": theta,
                 "fb_p": fb_p,
                 "fb_b": fb_b,
+                "flux": flux,
+                "rate": rate,
             }
         if self.contact.lubricated:
             rate = cond.rate_coefficient * h + cond.rate_history
@@ -1109,11 +1150,11 @@ class LineContactDiscretisation:
         """
         n = self.n
         h, p, theta = fields["h"], fields["p"], fields["theta"]
-        h3_face = 0.5 * (h[:-1] ** 3 + h[1:] ** 3)
-        flux = self.eps * h3_face * np.diff(p) / self.spacing - cond.entrainment * (
-            reynolds.jfo_couette_face_film(h, theta, cond.entrainment, self.spacing)
-        )
-        rate = cond.rate_coefficient * theta * h + cond.rate_history
+        if "flux" in fields:  # the residual's (of the same state and conditions)
+            flux, rate = fields["flux"], fields["rate"]
+        else:
+            flux = reynolds.jfo_face_flux(p, h, theta, self.spacing, self.eps, cond.entrainment)
+            rate = cond.rate_coefficient * theta * h + cond.rate_history
         storage = np.sum(
             reynolds.cell_volumes(self.spacing) * np.broadcast_to(rate, h.shape)[1:-1]
         )
@@ -1123,8 +1164,8 @@ class LineContactDiscretisation:
     def _complementarity_slopes(self, fields: dict) -> tuple[np.ndarray, np.ndarray]:
         """``d phi/d P`` and ``d phi/d b`` of the complementarity rows, the end rows theta = 1."""
         fb_p, fb_b = fields["fb_p"].copy(), fields["fb_b"].copy()
-        fb_p[[0, -1]] = 0.0  # the end rows are theta = 1
-        fb_b[[0, -1]] = -1.0
+        fb_p[0] = fb_p[-1] = 0.0  # the end rows are theta = 1
+        fb_b[0] = fb_b[-1] = -1.0
         return fb_p, fb_b
 
     def complementarity_pivots(self, fields: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -2161,29 +2202,51 @@ def _solve_with_fresh_complementarity(
     not the residual or the stop.
     """
     n = disc.n
-    parts = factors.schur["parts"]
+    schur = factors.schur
+    parts = schur["parts"]
     a_ref, d_ref = parts.pivot_q, parts.pivot_theta
-    a_new, d_new = disc.complementarity_pivots(fields)
+    # the slopes once for the pivots and the rows (complementarity_pivots and
+    # complementarity_rows each derive them), with those methods' arithmetic
+    fb_p, fb_b = disc._complementarity_slopes(fields)
+    dpa = fields["dpa"]
+    a_new, d_new = fb_p * (1.0 - dpa * np.diagonal(disc.kernel)), -fb_b
     changed = np.flatnonzero(np.abs(a_new - a_ref) + np.abs(d_new - d_ref) > JFO_ROW_UPDATE_CHANGE)
     x0 = factors.solve(r)
     if changed.size == 0 or changed.size > JFO_ROW_UPDATE_MAX:
         return x0
-    stale = disc.complementarity_rows_of(
-        a_ref[changed], d_ref[changed], parts.asperity_slope[changed], changed
-    )
-    v = disc.complementarity_rows(fields, changed) - stale  # J_new = J + E v
+    # J_new = J + E v: v = complementarity_rows(fields, changed) less the stale rows
+    # (complementarity_rows_of the factored parts), made directly as their difference entry
+    # by entry (off the rows' nonzeros both are 0, and 0 - 0 is the 0 of the difference)
+    fb_p, dpa = fb_p[changed], dpa[changed]
+    slope, slope_ref = fb_p * dpa, parts.asperity_slope[changed]
+    kernel_rows = disc.kernel[changed]
+    k = np.arange(changed.size)
+    v = np.zeros((changed.size, disc.size))
+    np.subtract(-slope[:, None] * kernel_rows, -slope_ref[:, None] * kernel_rows, out=v[:, :n])
+    v[k, changed] = (fb_p - slope * kernel_rows[k, changed]) - a_ref[changed]
+    v[k, n + changed] = -fb_b[changed] - d_ref[changed]
+    v[:, -1] = -slope - -slope_ref
     # w = J^-1 E: its column of a node depends on the factors only, so it is kept with them
-    # (the changed nodes of one factorisation's iterations are mostly the same ones)
-    columns = factors.schur.setdefault("update_columns", {})
-    missing = [i for i in changed.tolist() if i not in columns]
-    if missing:
-        unit = np.zeros((disc.size, len(missing)))
-        unit[n + np.asarray(missing), np.arange(len(missing))] = 1.0
-        for i, column in zip(missing, factors.solve(unit).T, strict=True):
-            columns[i] = column
-    w = np.column_stack([columns[i] for i in changed.tolist()])
+    # (the changed nodes of one factorisation's iterations are mostly the same ones), in a
+    # (2N+1) x N array (column i: node i's) that the columns of w are taken from
+    if "update_columns" not in schur:
+        schur["update_columns"] = np.empty((disc.size, n))
+        schur["update_known"] = np.zeros(n, dtype=bool)
+    columns, known = schur["update_columns"], schur["update_known"]
+    missing = changed[~known[changed]]
+    if missing.size:
+        unit = np.zeros((disc.size, missing.size))
+        unit[n + missing, np.arange(missing.size)] = 1.0
+        columns[:, missing] = factors.solve(unit)
+        known[missing] = True
+    w = columns.take(changed, axis=1)
     m = np.eye(changed.size) + v @ w
-    return x0 - w @ np.linalg.solve(m, v @ x0)
+    # the k x k system by LAPACK gesv directly (what np.linalg.solve calls, the same
+    # solution to the bit, without its argument handling: ~5 us of a ~10 us call)
+    solution, info = _gesv(m, v @ x0)[2:]
+    if info > 0:
+        raise np.linalg.LinAlgError("Singular matrix")
+    return x0 - w @ solution
 
 
 def _newton_chord(
@@ -2225,6 +2288,7 @@ def _newton_chord(
             ratio = disc.mass_residual_ratio(r, fields, cond)
             if ratio <= 1.0:
                 report.converged = True
+                report.state_fields = fields  # those of z
                 return z, report
             pending = False
             # a fresh Jacobian meets the balances in one or two iterations; the old one is
@@ -2257,8 +2321,13 @@ def _newton_chord(
         if thinning.any():
             limit = -FILM_THINNING_LIMIT * film[thinning] / film_change[thinning]
             damping = min(1.0, float(limit.min()))
-        z_new = z - damping * dz
-        size = disc.correction_norm(dz, z_new, float((film + damping * film_change).min()))
+        if damping == 1.0:  # the undamped step (most): 1.0 * x is x, to the bit
+            z_new = z - dz
+            thinnest = float((film + film_change).min())
+        else:
+            z_new = z - damping * dz
+            thinnest = float((film + damping * film_change).min())
+        size = disc.correction_norm(dz, z_new, thinnest)
         report.iterations = it
         report.last_correction = size
         theta = size / previous if math.isfinite(previous) else math.nan
@@ -2288,6 +2357,7 @@ def _newton_chord(
         r, fields = disc.residual(z, cond)
         if np.all(np.isfinite(r)) and disc.mass_residual_converged(r, fields, cond):
             report.converged = True
+            report.state_fields = fields  # those of z
             return z, report
     report.message = f"no convergence in {max_iterations} simplified-Newton iterations"
     return z, report
@@ -2416,24 +2486,34 @@ def _bdf_coefficients(dt: float, dt_previous: float | None) -> tuple[float, floa
 
 
 def _local_error_norm(
-    disc: LineContactDiscretisation, corrected: np.ndarray, predicted: np.ndarray
+    disc: LineContactDiscretisation,
+    corrected: np.ndarray,
+    predicted: np.ndarray,
+    corrected_fields: dict | None = None,
 ) -> float:
     """Relative RMS difference of pressure and film (loaded zone) between two states.
 
     RMS rather than maximum norms: the cavitation boundary moves node by node, so the
     pressure at single nodes next to it is not smooth in time, and a max-norm error estimate
     there would force needlessly small steps without making the fields more accurate.
+    ``corrected_fields``: the residual's fields at ``corrected`` if at hand (their film and
+    asperity pressure are the ones computed here otherwise, to the bit).
     """
     q = corrected[: disc.n]
     loaded = q > LOADED_ZONE_FRACTION * np.max(q)
-    film_c, film_p = disc.film(corrected), disc.film(predicted)
+    if corrected_fields is None:
+        film_c = disc.film(corrected)
+        asperity_c = disc.asperity(film_c)[0]
+    else:
+        film_c, asperity_c = corrected_fields["h"], corrected_fields["pa"]
+    film_p = disc.film(predicted)
     h_c, h_p = film_c[loaded], film_p[loaded]
     q_norm = np.linalg.norm(q)
     q_err = np.linalg.norm(q - predicted[: disc.n]) / q_norm
     h_err = np.linalg.norm(h_c - h_p) / np.linalg.norm(h_c)
     # the fluid/asperity split of a smooth total pressure can oscillate on its own where the
     # asperities carry most of the load, so the fluid pressure is checked separately
-    p_c = q - disc.asperity(film_c)[0]
+    p_c = q - asperity_c
     p_p = predicted[: disc.n] - disc.asperity(film_p)[0]
     p_err = np.linalg.norm(p_c - p_p) / q_norm
     if disc.jfo and JFO_CONTENT_ERROR_WEIGHT > 0:  # theta (O(1)), RMS: the fronts move in it
