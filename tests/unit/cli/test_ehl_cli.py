@@ -25,6 +25,23 @@ STEADY_KEYS = {
 }  # fmt: skip
 
 
+def _write_small_study(folder, sections: str):
+    """A study file with a two-compartment implant of its own (no example data), one
+    subject, and ``sections`` (TOML tables) between them."""
+    study = folder / "study.toml"
+    study.write_text(
+        'name = "s"\n[implant]\ncondyle_spacing_m = 0.044\n'
+        "[implant.medial]\nfemur_radius_m = 0.036\ntibia_radius_m = -0.06\n"
+        "contact_length_m = 0.028\n"
+        "[implant.lateral]\nfemur_radius_m = 0.037\ntibia_radius_m = -0.061\n"
+        "contact_length_m = 0.026\n"
+        + sections
+        + '[[subjects]]\nname = "A"\nmass_kg = 70.0\n'
+        '[[subjects.trials]]\ncompartment_loads = ["a.csv"]\n'
+    )
+    return study
+
+
 def test_steady_json_has_the_promised_keys_and_hertz_values():
     result = CliRunner().invoke(cli, [*STEADY, "--roughness", "0", "--json"])
     assert result.exit_code == 0, result.output
@@ -43,17 +60,7 @@ def test_steady_json_has_the_promised_keys_and_hertz_values():
 
 def test_steady_takes_the_cavitation_of_the_study_unless_a_flag_says_otherwise(tmp_path):
     # before the JFO default, `ehl steady` ignored a study's [solver] cavitation
-    study = tmp_path / "study.toml"
-    study.write_text(
-        'name = "s"\n[implant]\ncondyle_spacing_m = 0.044\n'
-        "[implant.medial]\nfemur_radius_m = 0.036\ntibia_radius_m = -0.06\n"
-        "contact_length_m = 0.028\n"
-        "[implant.lateral]\nfemur_radius_m = 0.037\ntibia_radius_m = -0.061\n"
-        "contact_length_m = 0.026\n"
-        '[solver]\ncavitation = "penalty"\n'
-        '[[subjects]]\nname = "A"\nmass_kg = 70.0\n'
-        '[[subjects.trials]]\ncompartment_loads = ["a.csv"]\n'
-    )
+    study = _write_small_study(tmp_path, '[solver]\ncavitation = "penalty"\n')
     runs = {}
     for flags in ([], ["--cavitation", "jfo"]):
         result = CliRunner().invoke(cli, [*STEADY, "--study", str(study), *flags, "--json"])
@@ -140,16 +147,8 @@ def test_transient_takes_a_study_and_its_flags_override_it(tmp_path):
     write_compartment_cycle(
         csv, CompartmentCycle(time, np.full(5, 1500.0), np.full(5, 0.06), np.full(5, 0.02))
     )
-    study = tmp_path / "study.toml"
-    study.write_text(
-        'name = "s"\n[implant]\ncondyle_spacing_m = 0.044\n'
-        "[implant.medial]\nfemur_radius_m = 0.036\ntibia_radius_m = -0.06\n"
-        "contact_length_m = 0.028\n"
-        "[implant.lateral]\nfemur_radius_m = 0.037\ntibia_radius_m = -0.061\n"
-        "contact_length_m = 0.026\n"
-        "[lubricant]\nviscosity_Pa_s = 0.2\n[solver]\nnodes = 101\nmin_steps = 20\n"
-        '[[subjects]]\nname = "A"\nmass_kg = 70.0\n'
-        '[[subjects.trials]]\ncompartment_loads = ["a.csv"]\n'
+    study = _write_small_study(
+        tmp_path, "[lubricant]\nviscosity_Pa_s = 0.2\n[solver]\nnodes = 101\nmin_steps = 20\n"
     )
     out = tmp_path / "run.nc"
     args = ["ehl", "transient", str(csv), "--study", str(study), "--out", str(out)]
