@@ -190,16 +190,7 @@ def cell_residual_bands(
     (``a0`` of BDF; 0 for a steady problem).
     """
     n = film.size
-    faces = n - 1
-    h3 = film**3  # per node, as in face_flux
-    h3_face = 0.5 * (h3[:-1] + h3[1:])
-    dp = (pressure[1:] - pressure[:-1]) / spacing
-    g = eps * h3_face / spacing  # dPhi_f/dP_{f+1} = g_f, dPhi_f/dP_f = -g_f
-    # dPhi_f/dH_{f+k} for k = -1, 0, 1, 2 (column k+1)
-    c = np.zeros((faces, 4))
-    h2 = 1.5 * eps * film**2  # the factor of both face ends, per node
-    c[:, 1] = h2[:-1] * dp
-    c[:, 2] = h2[1:] * dp
+    g, c = _poiseuille_face_partials(pressure, film, spacing, eps)
     u = entrainment
     r = _upwind_weight(spacing, u) if np.ndim(spacing) == 1 else 0.5
     if u >= 0:
@@ -215,12 +206,35 @@ def cell_residual_bands(
     h = _face_bands(c, n)
     h[0][rows] -= cell_volumes(spacing) * film_rate_coefficient
 
+    p = _pressure_bands(g, n)
+    p[0][rows] -= penalty * negative_part_slope(pressure[1:-1])
+    return ReynoldsBands(p=p, h=h)
+
+
+def _poiseuille_face_partials(pressure, film, spacing, eps) -> tuple[np.ndarray, np.ndarray]:
+    """Poiseuille face partials: ``g_f`` (``dPhi_f/dP_{f+1} = g_f = -dPhi_f/dP_f``) and the
+    (N-1, 4) array ``c[f, k+1] = dPhi_f/dH_{f+k}`` (k = -1..2; the Couette terms are added
+    to it by the callers)."""
+    h3 = film**3  # per node, as in face_flux
+    h3_face = 0.5 * (h3[:-1] + h3[1:])
+    dp = (pressure[1:] - pressure[:-1]) / spacing
+    g = eps * h3_face / spacing
+    c = np.zeros((film.size - 1, 4))
+    h2 = 1.5 * eps * film**2  # the factor of both face ends, per node
+    c[:, 1] = h2[:-1] * dp
+    c[:, 2] = h2[1:] * dp
+    return g, c
+
+
+def _pressure_bands(g: np.ndarray, n: int) -> dict[int, np.ndarray]:
+    """``dR_i/dP_{i+o}`` (o = -1..1) of the Poiseuille balances, ``P = 0`` rows at the ends."""
+    rows = slice(1, n - 1)
     p = {o: np.zeros(n) for o in (-1, 0, 1)}
     p[0][:] = 1.0
     p[-1][rows] = g[:-1]
     p[1][rows] = g[1:]
-    p[0][rows] = -(g[1:] + g[:-1]) - penalty * negative_part_slope(pressure[1:-1])
-    return ReynoldsBands(p=p, h=h)
+    p[0][rows] = -(g[1:] + g[:-1])
+    return p
 
 
 # -- mass-conserving cavitation (Jakobsson–Floberg–Olsson, Elrod–Adams form) ---------------
@@ -323,15 +337,9 @@ def jfo_cell_residual_bands(
     """
     n = film.size
     faces = n - 1
-    h3 = film**3  # per node, as in face_flux
-    h3_face = 0.5 * (h3[:-1] + h3[1:])
-    dp = (pressure[1:] - pressure[:-1]) / spacing
-    g = eps * h3_face / spacing  # dPhi_f/dP_{f+1} = g_f, dPhi_f/dP_f = -g_f
     u = entrainment
-    ch = np.zeros((faces, 4))  # dPhi_f/dH_{f+k}, column k+1: Poiseuille ...
-    h2 = 1.5 * eps * film**2
-    ch[:, 1] = h2[:-1] * dp
-    ch[:, 2] = h2[1:] * dp
+    # dPhi_f/dH_{f+k}, column k+1: Poiseuille ...
+    g, ch = _poiseuille_face_partials(pressure, film, spacing, eps)
     ct = np.zeros((faces, 4))  # dPhi_f/dtheta_{f+k}
     h_face = couette_face_film(film, u, spacing)
     r = _upwind_weight(spacing, u) if np.ndim(spacing) == 1 else 0.5
@@ -352,9 +360,4 @@ def jfo_cell_residual_bands(
     volumes = cell_volumes(spacing)
     h[0][rows] -= volumes * film_rate_coefficient * content[rows]
     theta[0][rows] -= volumes * film_rate_coefficient * film[rows]
-    p = {o: np.zeros(n) for o in (-1, 0, 1)}
-    p[0][:] = 1.0
-    p[-1][rows] = g[:-1]
-    p[1][rows] = g[1:]
-    p[0][rows] = -(g[1:] + g[:-1])
-    return ReynoldsBands(p=p, h=h), theta
+    return ReynoldsBands(p=_pressure_bands(g, n), h=h), theta
