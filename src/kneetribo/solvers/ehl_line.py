@@ -749,7 +749,6 @@ class _Factorisation:
         self.schur = {
             "parts": parts,
             "cav": cav,
-            "c0_mask": (cav & ~dense).astype(float),
             "c1": c1,
             "fg": fg,
             "pivot_col": pivot[:, None],
@@ -1133,28 +1132,23 @@ class LineContactDiscretisation:
         jac[:n, -1] = sum(m.values())  # row sums of M: dH/dH0 = 1
         jac[-1, :n] = self.load_weights
 
-    def mass_residual_converged(self, residual: np.ndarray, fields: dict, cond: _Conditions):
+    def mass_residual_converged(self, residual: np.ndarray, fields: dict) -> bool:
         """JFO stop: the summed cell imbalances are below :data:`JFO_MASS_TOLERANCE` of the
         flows."""
-        return self.mass_residual_ratio(residual, fields, cond) <= 1.0
+        return self.mass_residual_ratio(residual, fields) <= 1.0
 
-    def mass_residual_ratio(
-        self, residual: np.ndarray, fields: dict, cond: _Conditions
-    ) -> float:
+    def mass_residual_ratio(self, residual: np.ndarray, fields: dict) -> float:
         """The summed cell imbalances over :data:`JFO_MASS_TOLERANCE` of the flows (the
-        stop of :meth:`mass_residual_converged` is ``<= 1``).
+        stop of :meth:`mass_residual_converged` is ``<= 1``); ``residual`` and ``fields``
+        are :meth:`residual`'s of one state (its face fluxes and content rate are used).
 
         The interior balances telescope: their sum is the step's mass-balance error
         (in - out - storage), so bounding ``sum |R_i|`` by the largest face flux or storage
         term bounds what :func:`kneetribo.solvers.ehl_balance.mass_balance` reports.
         """
         n = self.n
-        h, p, theta = fields["h"], fields["p"], fields["theta"]
-        if "flux" in fields:  # the residual's (of the same state and conditions)
-            flux, rate = fields["flux"], fields["rate"]
-        else:
-            flux = reynolds.jfo_face_flux(p, h, theta, self.spacing, self.eps, cond.entrainment)
-            rate = cond.rate_coefficient * theta * h + cond.rate_history
+        h = fields["h"]
+        flux, rate = fields["flux"], fields["rate"]  # the residual's face fluxes and d(theta H)/dT
         storage = np.sum(
             reynolds.cell_volumes(self.spacing) * np.broadcast_to(rate, h.shape)[1:-1]
         )
@@ -1168,34 +1162,13 @@ class LineContactDiscretisation:
         fb_b[0] = fb_b[-1] = -1.0
         return fb_p, fb_b
 
-    def complementarity_pivots(self, fields: dict) -> tuple[np.ndarray, np.ndarray]:
-        """Diagonals of the JFO complementarity rows on ``Q`` and on ``theta`` (N each)."""
-        fb_p, fb_b = self._complementarity_slopes(fields)
+    def complementarity_pivots(
+        self, fields: dict, slopes: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Diagonals of the JFO complementarity rows on ``Q`` and on ``theta`` (N each);
+        ``slopes``: :meth:`_complementarity_slopes` of ``fields`` if at hand."""
+        fb_p, fb_b = self._complementarity_slopes(fields) if slopes is None else slopes
         return fb_p * (1.0 - fields["dpa"] * np.diagonal(self.kernel)), -fb_b
-
-    def complementarity_rows(self, fields: dict, nodes: np.ndarray) -> np.ndarray:
-        """The JFO Jacobian's complementarity rows of ``nodes`` (k × (2N+1)), as
-        :meth:`jacobian` makes them."""
-        fb_p, fb_b = self._complementarity_slopes(fields)
-        fb_p, fb_b, dpa = fb_p[nodes], fb_b[nodes], fields["dpa"][nodes]
-        slope = fb_p * dpa
-        return self.complementarity_rows_of(
-            fb_p - slope * self.kernel[nodes, nodes], -fb_b, slope, nodes
-        )
-
-    def complementarity_rows_of(
-        self, pivot_q: np.ndarray, pivot_theta: np.ndarray, slope: np.ndarray, nodes: np.ndarray
-    ) -> np.ndarray:
-        """Complementarity rows (k × (2N+1)) of ``nodes`` from their diagonals on ``Q`` and
-        ``theta`` and their ``g = phi_P P_a'`` (as :class:`_JfoJacobian` has them)."""
-        n = self.n
-        k = np.arange(nodes.size)
-        rows = np.zeros((nodes.size, self.size))
-        rows[:, :n] = -slope[:, None] * self.kernel[nodes]
-        rows[k, nodes] = pivot_q
-        rows[k, n + nodes] = pivot_theta
-        rows[:, -1] = -slope
-        return rows
 
     # -- helpers -------------------------------------------------------------------------
     def correction_norm(
@@ -2205,18 +2178,17 @@ def _solve_with_fresh_complementarity(
     schur = factors.schur
     parts = schur["parts"]
     a_ref, d_ref = parts.pivot_q, parts.pivot_theta
-    # the slopes once for the pivots and the rows (complementarity_pivots and
-    # complementarity_rows each derive them), with those methods' arithmetic
+    # the slopes once, for the pivots and the rows
     fb_p, fb_b = disc._complementarity_slopes(fields)
     dpa = fields["dpa"]
-    a_new, d_new = fb_p * (1.0 - dpa * np.diagonal(disc.kernel)), -fb_b
+    a_new, d_new = disc.complementarity_pivots(fields, (fb_p, fb_b))
     changed = np.flatnonzero(np.abs(a_new - a_ref) + np.abs(d_new - d_ref) > JFO_ROW_UPDATE_CHANGE)
     x0 = factors.solve(r)
     if changed.size == 0 or changed.size > JFO_ROW_UPDATE_MAX:
         return x0
-    # J_new = J + E v: v = complementarity_rows(fields, changed) less the stale rows
-    # (complementarity_rows_of the factored parts), made directly as their difference entry
-    # by entry (off the rows' nonzeros both are 0, and 0 - 0 is the 0 of the difference)
+    # J_new = J + E v: v = the current complementarity rows of the changed nodes less the
+    # stale ones of the factored parts, made directly as their difference entry by entry
+    # (off the rows' nonzeros both are 0, and 0 - 0 is the 0 of the difference)
     fb_p, dpa = fb_p[changed], dpa[changed]
     slope, slope_ref = fb_p * dpa, parts.asperity_slope[changed]
     kernel_rows = disc.kernel[changed]
@@ -2285,7 +2257,7 @@ def _newton_chord(
             report.message = "non-finite residual"
             return z, report
         if pending:
-            ratio = disc.mass_residual_ratio(r, fields, cond)
+            ratio = disc.mass_residual_ratio(r, fields)
             if ratio <= 1.0:
                 report.converged = True
                 report.state_fields = fields  # those of z
@@ -2355,7 +2327,7 @@ def _newton_chord(
         previous = size
     if pending:
         r, fields = disc.residual(z, cond)
-        if np.all(np.isfinite(r)) and disc.mass_residual_converged(r, fields, cond):
+        if np.all(np.isfinite(r)) and disc.mass_residual_converged(r, fields):
             report.converged = True
             report.state_fields = fields  # those of z
             return z, report

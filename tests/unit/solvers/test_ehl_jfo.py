@@ -249,7 +249,7 @@ def test_jfo_schur_solve_equals_the_full_solve(
     s = schur.schur
     cav = s["cav"]
     assert 0 < cav.sum() < n  # both pivots in use
-    assert s["c0_mask"].sum() > 0
+    assert s["c0_mask_col"].sum() > 0
     if rough:  # the dense rows: cavitated (c1) and full film (fg) with asperity slope
         assert s["c1"].size > 0 and s["fg"].size > 0
     rhs = np.column_stack([r, rng.standard_normal((r.size, 3))])

@@ -294,8 +294,9 @@ def test_constant_inputs_converge_to_the_steady_solution(rough_contact, knee):
         [u, u],
         settings=settings,
         # JFO (the default) from rest under the full load: the first step's chord iteration
-        # needs 13-20 iterations to reach the tight tolerance (12 failed at every step size;
-        # the default tolerance needs no more than 12). Measured film 4.0e-9 of the steady.
+        # needs more than 12 iterations to reach the tight tolerance (12 failed at every step
+        # size, 13 suffice; with 30 the first step takes 19, the run at most 26; the default
+        # tolerance needs no more than 12). Measured film 4.0e-9 of the steady.
         time_settings=TimeSettings(min_steps=100, newton_tolerance=TIGHT, max_chord_iterations=30),
         initial_separation_m=5e-6,
     )
