@@ -56,8 +56,8 @@ def _solve_on_grids(contact, w, u, grids, domain=(-4.0, 4.0)):
     next grid and its separation kept (the kernel datum does not depend on the grid): a
     continuation in N only, the converged discrete solution does not depend on the start.
     Uniform grids (what the tests' measured orders and dX are for; the default core grid
-    made the linear interpolation start from the wrong nodes: 40-46 iterations at 1601 and
-    3201 nodes instead of ~6).
+    made the linear interpolation start from the wrong nodes: 37-46 iterations at 1601 and
+    3201 nodes, M = 1000, instead of 6-9).
     """
     out, guess = [], None
     for n in grids:
