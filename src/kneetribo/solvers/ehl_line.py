@@ -416,6 +416,17 @@ JFO_ROW_UPDATE_MAX = 64
 #: example ``c1`` (median over the factorisations) 74 -> 51 (1e-1: 48, but 3 more rejected
 #: steps), ``factorise_jfo`` ~15 % cheaper, iterations 1795 -> 1787, results within 3e-9.
 JFO_COUPLING_DROP_FRACTION = 1e-2
+#: JFO damped (full) Newton of the steady solves: each iterate's film content is projected
+#: onto this range. Every solution lies in it (``1 - theta >= 0`` is a complementarity
+#: condition, ``theta >= 0`` the film's), so the projection keeps the solutions and only
+#: stops an iterate from starting the next Fischer–Burmeister rows on the wrong side of
+#: their corner while the cavitation zone forms (content corrections of 1-2 from a
+#: full-film start). Cold steady map (``benchmarks/ehl_steady_map.py --cavitation jfo``,
+#: 25 points each): rough 9-11 -> 8-11 iterations (points at 11: 6 -> 1), smooth 8-10 ->
+#: 7-10, the same central films. Not used by the transient chord iteration: on the
+#: example study's six cycles it cut factorisations by 5 % but added 3 % steps and 10 %
+#: residuals (more rejected steps).
+JFO_NEWTON_CONTENT_RANGE = (0.0, 1.0)
 #: The loaded zone (minimum film, error norm) is where ``Q`` exceeds this fraction of its peak.
 LOADED_ZONE_FRACTION = 1e-3
 #: Initial guess: film at least this many roughness RMS, and at least this (in ``a²/R``).
@@ -1896,6 +1907,9 @@ def _newton_damped(
             limit = np.where(film_change < 0, -FILM_THINNING_LIMIT * film / film_change, np.inf)
         step = min(1.0, float(np.min(limit)))
         z = z - step * dz
+        if disc.jfo:  # projected onto the content's range (JFO_NEWTON_CONTENT_RANGE)
+            content = z[disc.n : 2 * disc.n]
+            np.clip(content, *JFO_NEWTON_CONTENT_RANGE, out=content)
         report.iterations = it
         previous, report.last_correction = report.last_correction, disc.correction_norm(dz, z)
         # Thin films make the Jacobian ill-conditioned (condition ~1e10): full steps then

@@ -150,12 +150,14 @@ def test_grid_sequencing_only_on_fine_graded_grids():
 
 #: Cold-solve Newton iterations of the rough knee contact with JFO cavitation at the default
 #: settings (benchmarks/ehl_steady_map.py --rough --cavitation jfo), measured with the mixed
-#: dry-contact start (LineContactDiscretisation.mixed_guess); before it: 15, 13, 11, 10.
+#: dry-contact start (LineContactDiscretisation.mixed_guess) and the content projected onto
+#: [0, 1] (JFO_NEWTON_CONTENT_RANGE); before both: 15, 13, 11, 10; the mixed start alone:
+#: 11, 10, 10, 10.
 ROUGH_JFO_POINTS = {  # (M, u_m): iterations measured
     (10000.0, 5e-4): 11,
-    (1000.0, 5e-3): 10,
-    (100.0, 5e-2): 10,
-    (10.0, 0.5): 10,
+    (1000.0, 5e-3): 9,
+    (100.0, 5e-2): 9,
+    (10.0, 0.5): 8,
 }
 
 
@@ -174,6 +176,26 @@ def test_rough_jfo_cold_solve_from_the_mixed_start(rough_contact, moes_load, spe
     assert old.newton.iterations >= sol.newton.iterations
     for name in ("central_film_thickness_m", "min_film_thickness_m", "max_total_pressure_Pa"):
         assert getattr(sol.summary, name) == pytest.approx(getattr(old.summary, name), rel=1e-8)
+
+
+@pytest.mark.parametrize(("moes_load", "speed"), [(1000.0, 0.5), (10.0, 0.5)])
+def test_jfo_content_projection_keeps_the_solution_in_fewer_iterations(
+    rough_contact, monkeypatch, moes_load, speed
+):
+    w = moes_load * math.sqrt(ETA * 2.0 * speed / (E_REDUCED * R)) * E_REDUCED * R
+    settings = replace(E.STEADY_DEFAULT_SETTINGS, cavitation="jfo")
+    projected = E.solve_steady(rough_contact, w, speed, settings)
+    monkeypatch.setattr(E, "JFO_NEWTON_CONTENT_RANGE", (-math.inf, math.inf))
+    free = E.solve_steady(rough_contact, w, speed, settings)
+    assert projected.newton.converged and free.newton.converged
+    # measured: 11 -> 9 and 10 -> 8 (benchmarks/ehl_steady_map.py --rough --cavitation jfo)
+    assert projected.newton.iterations <= free.newton.iterations - 2
+    for name in ("central_film_thickness_m", "min_film_thickness_m", "max_total_pressure_Pa"):
+        assert getattr(projected.summary, name) == pytest.approx(
+            getattr(free.summary, name), rel=1e-8
+        )
+    theta = projected.unknowns[projected.unknowns.size // 2 : -1]
+    assert theta.min() >= 0.0 and theta.max() <= 1.0
 
 
 def test_mixed_guess_carries_the_load_with_the_asperity_film(rough_contact):
