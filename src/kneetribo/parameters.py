@@ -226,8 +226,10 @@ NUMERICS = ParameterSet(
         ),
         Parameter(
             # 250, not 500: on DM's treadmill cycles p_max and lambda change by <= 0.2 % and the
-            # friction integrals by <= 1.2 % against 500 (docs/validation.md), at 25-35 % less
-            # time per cycle; the adaptive error control refines where the cycle needs it.
+            # friction integrals by <= 1.2 % against 500 (penalty cavitation; docs/validation.md),
+            # at 25-35 % less time per cycle; the adaptive error control refines where the
+            # cycle needs it. With JFO (the default), on one cycle of each example subject and
+            # both compartments: p_max <= 0.08 %, lambda <= 0.03 %, friction <= 0.62 %.
             "min_steps",
             250,
             "-",
@@ -245,7 +247,8 @@ NUMERICS = ParameterSet(
             1e-5,
             "-",
             "relative Newton error per time step",
-            "tighter values change a cycle's results by < 0.2 % at twice the cost",
+            "tighter values change a cycle's results by < 0.2 % at twice the cost (JFO, 1e-6:"
+            " <= 0.06 %, docs/validation.md)",
         ),
         Parameter(
             "minimum_load_N",
