@@ -467,6 +467,13 @@ MIXED_GUESS_TOLERANCE = 1e-3
 #: ... and the largest factor by which one iteration changes an asperity node's pressure
 #: (the update is multiplicative there: ``Q`` stays positive).
 MIXED_GUESS_PRESSURE_FACTOR = math.exp(5.0)
+#: Moes' load parameter range over which the cold steady solve is verified (smooth and
+#: rough, u = 0.5 mm/s … 1 m/s: ``benchmarks/ehl_steady_map.py``); a failed solve outside it
+#: says so. Beyond it the rough knee contact still converged at M = 5.8e4 (35 kN/m,
+#: u = 1e-8 m/s: 91 iterations) and failed at M = 1.8e5 (u = 1e-9 m/s), where the asperities
+#: carry the load (lambda_c 1.17 from 1e-7 to 5e-4 m/s); a transient run from a separation
+#: reaches the same film at 1e-9 m/s (lambda_c 1.17).
+STEADY_VERIFIED_MOES_RANGE = (1.0, 1.0e4)
 #: Steady solve: damped Newton iterations from the start before continuation takes over.
 STEADY_DIRECT_ITERATIONS = 25
 #: Continuation in entrainment speed (:func:`_continue_in_speed`): the first solve is at this
@@ -2365,6 +2372,25 @@ def _discretise(
     return LineContactDiscretisation(contact, settings, scales, film_hint_m)
 
 
+def _outside_verified_range(contact: LineContact, load_per_length_N_per_m: float, u: float) -> str:
+    """A hint for a failed steady solve whose Moes load parameter lies outside
+    :data:`STEADY_VERIFIED_MOES_RANGE` ("" inside it, or for a dry contact)."""
+    if not contact.lubricated:
+        return ""
+    moes_load, _ = film_thickness.moes_parameters(
+        load_per_length_N_per_m, u, contact.viscosity_Pa_s, contact.radius_m,
+        contact.reduced_modulus_Pa,
+    )  # fmt: skip
+    low, high = STEADY_VERIFIED_MOES_RANGE
+    if low <= moes_load <= high:
+        return ""
+    return (
+        f" (Moes' load parameter M = {moes_load:.3g} is outside the range the steady solver is "
+        f"verified for, M = {low:g} … {high:g}; a transient run from a given separation "
+        "(initial_separation_m, CLI --initial-separation) needs no steady start)"
+    )
+
+
 def solve_steady(
     contact: LineContact,
     load_per_length_N_per_m: float,
@@ -2437,6 +2463,7 @@ def solve_steady(
             f"steady EHL solve did not converge: {report.message}; "
             f"last correction {report.last_correction:.3g}, "
             f"max residual {np.max(np.abs(r)):.3g}"
+            + _outside_verified_range(contact, load_per_length_N_per_m, u)
         )
     prof = _profiles(disc, z)
     summ = _summary(

@@ -217,3 +217,31 @@ def test_mixed_guess_carries_the_load_with_the_asperity_film(rough_contact):
     assert np.array_equal(
         smooth.mixed_guess(math.pi / 2, 1.0), smooth.contact_guess(math.pi / 2, 1.0)
     )
+
+
+@pytest.mark.parametrize(("speed", "outside"), [(1e-9, True), (0.05, False)])
+def test_a_failed_steady_solve_says_when_moes_m_is_outside_the_verified_range(
+    rough_contact, monkeypatch, speed, outside
+):
+    from kneetribo.errors import ConvergenceError
+
+    # 35 kN/m on the knee pair: M = 1.8e5 at 1e-9 m/s (measured to fail), 26 at 0.05 m/s
+    moes_load = 35e3 / (E_REDUCED * R) * (2.0 * ETA * speed / (E_REDUCED * R)) ** -0.5
+    low, high = E.STEADY_VERIFIED_MOES_RANGE
+    assert (not low <= moes_load <= high) is outside
+
+    def not_converged(disc, initial_unknowns, cond):  # the failure itself is not under test
+        report = E.NewtonReport(message="no convergence (stub)")
+        report.last_correction = 1.0
+        return disc.hertz_guess(cond.load, cond.entrainment), report
+
+    monkeypatch.setattr(E, "_solve_steady_robust", not_converged)
+    with pytest.raises(ConvergenceError) as failure:
+        E.solve_steady(rough_contact, 35e3, speed)
+    message = str(failure.value)
+    assert message.startswith("steady EHL solve did not converge: no convergence (stub)")
+    assert ("outside the range the steady solver is verified for" in message) is outside
+    if outside:
+        assert f"M = {moes_load:.3g}" in message and "--initial-separation" in message
+    # a dry contact has no Moes parameter: no hint
+    assert E._outside_verified_range(replace(rough_contact, lubricated=False), 35e3, speed) == ""
