@@ -302,6 +302,27 @@ _RENAMED_IMPLANT_KEYS = {
 }
 
 
+#: Unit suffixes of the study file's keys and how an error message names them, longest
+#: first (a key without one, e.g. ``newton_tolerance`` or ``min_steps``, has no unit).
+_KEY_UNITS = (
+    ("_mm3_per_N_m", "mm³/(N m)"),
+    ("_kg_per_m3", "kg/m³"),
+    ("_Pa_s", "Pa s"),
+    ("_Pa", "Pa"),
+    ("_kg", "kg"),
+    ("_hz", "Hz"),
+    ("_nm", "N m"),
+    ("_m", "m"),
+    ("_N", "N"),
+    ("_n", "N"),
+)
+
+
+def _unit_of_key(key: str) -> str:
+    """The unit a key's suffix names (``viscosity_Pa_s`` → ``Pa s``), or ``""``."""
+    return next((unit for suffix, unit in _KEY_UNITS if key.endswith(suffix)), "")
+
+
 def _format_errors(exc: ValidationError, where: str) -> str:
     lines = []
     for err in exc.errors():
@@ -318,7 +339,7 @@ def _format_errors(exc: ValidationError, where: str) -> str:
             known = ", ".join(model.model_fields)
             lines.append(f"{where}: {key}: unknown key{hint} (known here: {known})")
         else:
-            unit = str(loc[-1]).rsplit("_", 1)[-1] if loc and "_" in str(loc[-1]) else ""
+            unit = _unit_of_key(str(loc[-1])) if loc else ""
             got = f" (got {err.get('input')!r}{', unit ' + unit if unit else ''})"
             lines.append(f"{where}: {key}: {err['msg']}{got if 'input' in err else ''}")
     return "\n".join(lines)

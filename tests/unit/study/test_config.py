@@ -144,6 +144,22 @@ def test_wrong_type_missing_values_and_duplicate_subjects():
         )
 
 
+@pytest.mark.parametrize(
+    ("section", "key", "value", "named"),
+    [
+        ("lubricant", "viscosity_Pa_s", "thick", "(got 'thick', unit Pa s)"),
+        ("solver", "newton_tolerance", "tight", "(got 'tight')"),  # no unit: none named
+        ("solver", "min_steps", "many", "(got 'many')"),
+        ("wear", "wear_factor_mm3_per_N_m", "x", "(got 'x', unit mm³/(N m))"),
+    ],
+)
+def test_a_wrong_value_is_named_with_the_unit_of_its_key(section, key, value, named):
+    with pytest.raises(InputError) as failure:
+        parse_study(_study(**{section: {key: value}}))
+    assert f"{section}.{key}: " in str(failure.value)
+    assert str(failure.value).endswith(named)
+
+
 def test_toml_syntax_error_and_missing_file_name_the_file(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('name = "x"\n[implant\n')
