@@ -72,7 +72,15 @@ class _DaskExecutor:
             environ.update(OMP_NUM_THREADS=1, MKL_NUM_THREADS=1, OPENBLAS_NUM_THREADS=1)
             # One thread per worker process: the solvers are single-threaded NumPy and
             # OpenSim is not thread-safe; processes give real parallelism.
-            with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+            # Dask's statistical profiler samples each worker's stack every 10 ms; nobody reads
+            # it here (no dashboard) and it cost 2-6 % of the workers' CPU: 48 tribo tasks on
+            # 2 workers 47.9 / 48.9 s with it, 47.1 / 46.0 s without (alternating runs).
+            with dask.config.set(
+                {
+                    "distributed.nanny.pre-spawn-environ": environ,
+                    "distributed.worker.profile.enabled": False,
+                }
+            ):
                 self._cluster = LocalCluster(
                     n_workers=n,
                     threads_per_worker=1,
