@@ -103,11 +103,16 @@ def couette_face_film(film, entrainment: float, spacing=None) -> np.ndarray:
     return face
 
 
-def face_flux(pressure, film, spacing: float, eps: float, entrainment: float) -> np.ndarray:
-    """Dimensionless face flux ``Phi_{i+1/2} = eps <H³> (P_{i+1}-P_i)/dX - U H_up`` (N-1 faces)."""
+def _poiseuille_face_flux(pressure, film, spacing, eps) -> np.ndarray:
+    """``eps <H³> (P_{i+1}-P_i)/dX`` on the N-1 faces (the pressure part of the face fluxes)."""
     h3 = film**3  # one power per node (the same numbers as per face end, half the work)
     h3_face = 0.5 * (h3[:-1] + h3[1:])
-    return eps * h3_face * (pressure[1:] - pressure[:-1]) / spacing - entrainment * (
+    return eps * h3_face * (pressure[1:] - pressure[:-1]) / spacing
+
+
+def face_flux(pressure, film, spacing: float, eps: float, entrainment: float) -> np.ndarray:
+    """Dimensionless face flux ``Phi_{i+1/2} = eps <H³> (P_{i+1}-P_i)/dX - U H_up`` (N-1 faces)."""
+    return _poiseuille_face_flux(pressure, film, spacing, eps) - entrainment * (
         couette_face_film(film, entrainment, spacing)
     )
 
@@ -287,9 +292,7 @@ def jfo_face_flux(
 ) -> np.ndarray:
     """The N-1 face fluxes ``Phi = eps <H³> dP/dX - U (theta H)_face`` of
     :func:`jfo_cell_residual`."""
-    h3 = film**3  # per node, as in face_flux (the same numbers as per face end)
-    h3_face = 0.5 * (h3[:-1] + h3[1:])
-    return eps * h3_face * (pressure[1:] - pressure[:-1]) / spacing - entrainment * (
+    return _poiseuille_face_flux(pressure, film, spacing, eps) - entrainment * (
         jfo_couette_face_film(film, content, entrainment, spacing)
     )
 

@@ -2378,9 +2378,12 @@ def _outside_verified_range(contact: LineContact, load_per_length_N_per_m: float
     if not contact.lubricated:
         return ""
     moes_load, _ = film_thickness.moes_parameters(
-        load_per_length_N_per_m, u, contact.viscosity_Pa_s, contact.radius_m,
+        load_per_length_N_per_m,
+        u,
+        contact.viscosity_Pa_s,
+        contact.radius_m,
         contact.reduced_modulus_Pa,
-    )  # fmt: skip
+    )
     low, high = STEADY_VERIFIED_MOES_RANGE
     if low <= moes_load <= high:
         return ""
