@@ -5,7 +5,8 @@ together and owns the top-level error handling promised in the README: bad input
 (:class:`kneetribo.errors.InputError`, and a ``ValueError`` that escaped a sub-command) is one
 line and exit code 2; a solver that could not converge is one line and exit code 1; any other
 exception is one line and exit code 1 with the traceback written to a log file whose path the
-line gives. No traceback reaches the terminal.
+line gives. No traceback reaches the terminal. A reader that closes the pipe early
+(``kneetribo ... | head -1``) ends the command quietly, as it ends any Unix tool.
 """
 
 from __future__ import annotations
@@ -40,6 +41,8 @@ from kneetribo.errors import ConvergenceError, InputError
 EXIT_INPUT = 2
 EXIT_FAILURE = 1
 EXIT_INTERRUPTED = 130
+#: ... and 141 (128 + SIGPIPE, a tool's status when its reader closed the pipe early).
+EXIT_BROKEN_PIPE = 141
 
 
 def _one_line(exc: BaseException) -> str:
@@ -62,10 +65,28 @@ def _write_traceback_log() -> Path:
     return path
 
 
+def _silence_stdout() -> None:
+    """Point stdout at the null device: its reader is gone, and the interpreter's last flush
+    at exit would raise BrokenPipeError again (the Python docs' note on SIGPIPE, module
+    ``signal``)."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # no file descriptor (a test runner's captured stdout)
+        pass
+    finally:
+        os.close(devnull)
+
+
 class _KneetriboGroup(click.Group):
     def invoke(self, ctx: click.Context):
         try:
-            return super().invoke(ctx)
+            result = super().invoke(ctx)
+            sys.stdout.flush()  # here, so that a closed pipe is handled below, not at exit
+            return result
+        except BrokenPipeError:
+            _silence_stdout()
+            sys.exit(EXIT_BROKEN_PIPE)
         except click.UsageError as exc:
             # click's own form is three lines (usage, a hint, the error): keep one, the
             # error, which names the option and what was expected

@@ -9,7 +9,7 @@ import click
 import pytest
 from click.testing import CliRunner
 
-from kneetribo.cli.main import EXIT_FAILURE, EXIT_INPUT, _KneetriboGroup
+from kneetribo.cli.main import EXIT_BROKEN_PIPE, EXIT_FAILURE, EXIT_INPUT, _KneetriboGroup
 from kneetribo.errors import ConvergenceError, InputError
 
 
@@ -61,3 +61,38 @@ def test_usage_errors_stay_clicks(tmp_path, monkeypatch):
     assert result.exit_code == 2
     assert "No such command" in result.output
     assert not list(tmp_path.iterdir())
+
+
+_CHATTY_GROUP = """
+import click
+from kneetribo.cli.main import _KneetriboGroup
+
+@click.group(cls=_KneetriboGroup)
+def group():
+    pass
+
+@group.command()
+def chatty():
+    for i in range(200_000):  # far more than a pipe buffer holds
+        click.echo(f"line {i}")
+
+group()
+"""
+
+
+def test_a_reader_closing_the_pipe_ends_the_command_quietly(tmp_path):
+    # `kneetribo ... | head -1`: the command's next write fails with BrokenPipeError; it ends
+    # with status 141 (128 + SIGPIPE) and says nothing, as a Unix tool does
+    import subprocess
+    import sys
+
+    script = tmp_path / "chatty.py"
+    script.write_text(_CHATTY_GROUP)
+    proc = subprocess.Popen(
+        [sys.executable, str(script), "chatty"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    assert proc.stdout.readline() == b"line 0\n"
+    proc.stdout.close()
+    stderr = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == EXIT_BROKEN_PIPE
+    assert stderr == ""
