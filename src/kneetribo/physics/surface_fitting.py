@@ -163,8 +163,18 @@ def fit_circle(points: np.ndarray, initial: CircleFit | None = None) -> CircleFi
     def residual(c: np.ndarray) -> np.ndarray:
         return np.hypot(q[:, 0] - c[0], q[:, 1] - c[1]) - c[2]
 
+    def jacobian(c: np.ndarray) -> np.ndarray:
+        # d/d(cx, cy, R) of |q - c| - R: minus the unit vector from the centre, and -1
+        # (analytic: the finite-difference Jacobian was 3/4 of an implant's measuring time)
+        dx, dy = q[:, 0] - c[0], q[:, 1] - c[1]
+        distance = np.hypot(dx, dy)
+        safe = np.where(distance > 0.0, distance, 1.0)  # a point at the centre: no direction
+        return np.column_stack([-dx / safe, -dy / safe, -np.ones(len(q))])
+
     x0 = np.array([start.centre_m[0] - shift[0], start.centre_m[1] - shift[1], start.radius_m])
-    result = least_squares(residual, x0, method="lm", xtol=1e-14, ftol=1e-14, gtol=1e-14)
+    result = least_squares(
+        residual, x0, jac=jacobian, method="lm", xtol=1e-14, ftol=1e-14, gtol=1e-14
+    )
     cx, cy, radius = result.x
     return CircleFit(
         (float(cx + shift[0]), float(cy + shift[1])),

@@ -125,6 +125,37 @@ def test_geometric_fit_recovers_radius_from_noisy_short_arc():
     assert fit_circle_algebraic(pts).radius_m == pytest.approx(0.058, abs=1e-3)
 
 
+def test_geometric_fit_is_the_least_squares_minimum():
+    # the sum of squared distances is stationary at the fit (its gradient J^T r vanishes,
+    # with J the analytic Jacobian) and grows for any small move of the centre or radius
+    rng = np.random.default_rng(5)
+    a = np.radians(np.linspace(-20, 25, 150))
+    r = 0.039 + rng.normal(0, 3e-6, a.size)
+    pts = np.column_stack([0.002 + r * np.sin(a), 0.04 - r * np.cos(a)])
+    fit = fit_circle(pts)
+
+    def sum_of_squares(cx, cy, radius):
+        return float(np.sum((np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - radius) ** 2))
+
+    best = sum_of_squares(*fit.centre_m, fit.radius_m)
+    assert best == pytest.approx(pts.shape[0] * fit.rms_residual_m**2, rel=1e-9)
+    d = np.hypot(pts[:, 0] - fit.centre_m[0], pts[:, 1] - fit.centre_m[1])
+    resid = d - fit.radius_m
+    gradient = np.array(
+        [
+            np.sum(resid * -(pts[:, 0] - fit.centre_m[0]) / d),
+            np.sum(resid * -(pts[:, 1] - fit.centre_m[1]) / d),
+            np.sum(-resid),
+        ]
+    )
+    assert np.max(np.abs(gradient)) < 1e-9 * np.sqrt(best)
+    for k in range(3):
+        for step in (-1e-7, 1e-7):
+            moved = [*fit.centre_m, fit.radius_m]
+            moved[k] += step
+            assert sum_of_squares(*moved) > best
+
+
 def test_plane_section_of_a_cylinder_lies_on_its_circle():
     v, f = _grid_surface(_circle_profile(0.038, (0.0, 0.038)), np.arange(-30, 31, 1.0), -0.01, 0.01)
     seg = plane_section(v, f, 2, 0.00123)
