@@ -89,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
         steady.summary.central_film_thickness_m
     )
 
+    floor = linear_algebra_floor(args.nodes, sol)
+
     out = {
         "nodes": args.nodes,
         "cavitation": sol.settings.cavitation,
@@ -101,6 +103,8 @@ def main(argv: list[str] | None = None) -> int:
         "cycle_newton_iterations": int(sol.newton_iterations.sum()),
         "cycle_factorisations": int(sol.factorisations.sum()),
         "time_per_step_ms": 1e3 * cycle_wall / max(1, sol.time_s.size - 1),
+        "cycle_linear_algebra_floor_s": floor,
+        "cycle_wall_over_floor": cycle_wall / floor,
         "steady_wall_s": steady_wall,
         "steady_iterations": int(steady.newton.iterations),
         "reference_nodes": ref_nodes,
@@ -119,6 +123,58 @@ def main(argv: list[str] | None = None) -> int:
         for key, value in out.items():
             print(f"{key:40s} {value}")
     return 0
+
+
+def linear_algebra_floor(nodes: int, sol) -> float:
+    """The cycle's unavoidable dense linear algebra [s], timed here at the run's counts.
+
+    Per factorisation: the LU (LAPACK getrf) of the ``(N+1)²`` Schur complement of the JFO
+    Jacobian and the banded-Reynolds-times-kernel product that builds it (a 5-diagonal CSR
+    matrix times the dense ``N²`` kernel); per Newton iteration: one solve with the factors
+    (getrs, one right-hand side) and two kernel products (the film of the residual and the
+    film change of the correction). Everything else the solver does per iteration
+    (elementwise residual terms, the Schur elimination, the row updates, the step logic) is
+    O(N) or O(N k) work that a compiled inner loop would make negligible: ``wall / floor`` is
+    how far the NumPy implementation is from such a loop (docs/solver.md, "Cost per step").
+    The row updates' solves (``k`` right-hand sides per factorisation for the ``k`` nodes
+    whose complementarity rows changed) are not counted: the floor is a lower bound.
+    """
+    import numpy as np
+    import scipy.sparse
+    from scipy.linalg import lapack
+
+    from kneetribo.physics.elasticity import nonuniform_influence_matrix
+    from kneetribo.solvers.ehl_line import CORE_GRID_HALF_WIDTH, core_grid
+
+    rng = np.random.default_rng(0)
+    x = core_grid(nodes, -4.0, 4.0, CORE_GRID_HALF_WIDTH)
+    kernel = nonuniform_influence_matrix(x)
+    schur = np.asfortranarray(
+        rng.standard_normal((nodes + 1, nodes + 1)) + nodes * np.eye(nodes + 1)
+    )
+    bands = scipy.sparse.diags(
+        [rng.standard_normal(nodes - abs(o)) for o in (-2, -1, 0, 1, 2)],
+        (-2, -1, 0, 1, 2),
+        format="csr",
+    )
+    lu, piv, _ = lapack.dgetrf(schur)
+    vector = rng.standard_normal(nodes + 1)
+
+    def best(fn, number):
+        times = []
+        for _ in range(5):
+            start = time.perf_counter()
+            for _ in range(number):
+                fn()
+            times.append((time.perf_counter() - start) / number)
+        return min(times)
+
+    factorise = best(lambda: lapack.dgetrf(schur), 50) + best(lambda: bands @ kernel, 50)
+    solve = best(lambda: lapack.dgetrs(lu, piv, vector), 500)
+    product = best(lambda: kernel @ vector[:nodes], 500)
+    iterations = int(sol.newton_iterations.sum())
+    factorisations = int(sol.factorisations.sum())
+    return factorisations * factorise + iterations * (solve + 2.0 * product)
 
 
 if __name__ == "__main__":
