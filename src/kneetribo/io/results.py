@@ -102,6 +102,24 @@ def tribo_result_dataset(result):
     return xr.Dataset(data_vars=data, coords=coords, attrs=attrs)
 
 
+def read_netcdf_attributes(path: str | Path) -> dict:
+    """The global attributes of a NetCDF file, without opening it as a dataset.
+
+    For checks that need a result file's attributes only (a study's resume check reads each
+    task file's cache key): netCDF4 directly takes ~4 ms a file where
+    :func:`xarray.open_dataset`, which also reads and indexes the coordinates, takes ~17 ms.
+
+    Raises
+    ------
+    OSError
+        The file is missing or not NetCDF.
+    """
+    import netCDF4
+
+    with netCDF4.Dataset(path) as ds:
+        return {name: ds.getncattr(name) for name in ds.ncattrs()}
+
+
 def write_netcdf_atomic(dataset, path: str | Path) -> Path:
     """Write ``dataset`` to NetCDF at ``path`` atomically (see :mod:`kneetribo.io.atomic`)."""
     return atomic_write(path, lambda tmp: dataset.to_netcdf(tmp, engine="netcdf4"))

@@ -318,14 +318,13 @@ def write_msk_record(task: MskTask, *, cycle_files: list[str], wall_time_s: floa
 
 def tribo_result_state(task: TriboTask) -> str:
     """``"hit"`` (its result file matches), ``"missing"`` or ``"stale"``."""
+    from kneetribo.io.results import read_netcdf_attributes
+
     path = Path(task.result_path)
     if not path.is_file():
         return MISSING
-    import xarray as xr
-
     try:
-        with xr.open_dataset(path) as ds:
-            stored = json.loads(ds.attrs["cache_json"])
+        stored = json.loads(read_netcdf_attributes(path)["cache_json"])
     except (OSError, ValueError, KeyError):  # unreadable, or written before keys: stale
         stored = {}
     return task.key.state(stored)
@@ -359,7 +358,7 @@ def execute_tribo_task(task: TriboTask) -> dict:
     """
     import xarray as xr
 
-    from kneetribo.io.results import write_netcdf_atomic
+    from kneetribo.io.results import read_netcdf_attributes, write_netcdf_atomic
     from kneetribo.pipeline import (
         CompartmentInputs,
         KneeReactionCycle,
@@ -370,9 +369,9 @@ def execute_tribo_task(task: TriboTask) -> dict:
     if tribo_result_state(task) == HIT:
         # Dask runs a finished task again when the worker holding its result is lost: the
         # result file is the result, so it is returned, not recomputed (or rewritten)
-        with xr.open_dataset(task.result_path) as done:
-            return {"result_path": task.result_path, "wall_time_s": 0.0, "reused": True,
-                    "stored_wall_time_s": float(done.attrs.get("wall_time_s", 0.0))}  # fmt: skip
+        stored_wall_time_s = float(read_netcdf_attributes(task.result_path).get("wall_time_s", 0.0))
+        return {"result_path": task.result_path, "wall_time_s": 0.0, "reused": True,
+                "stored_wall_time_s": stored_wall_time_s}  # fmt: skip
     start = time.perf_counter()
     chain = task.chain
     if task.source_kind == "knee_reaction":

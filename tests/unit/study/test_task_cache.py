@@ -137,6 +137,19 @@ def test_entries_of_another_code_version_are_recomputed_never_reused(tmp_path, m
             assert json.loads(ds.attrs["cache_json"])["code"]["kneetribo_version"] != "0.0.1"
 
 
+def test_an_unreadable_result_file_is_recomputed(tmp_path, monkeypatch):
+    # a task file cut short (a full disk, a copy interrupted): not NetCDF any more, so stale
+    _fake_child(monkeypatch, FAKE_MSK_CHILD)
+    path, out = _study(tmp_path), tmp_path / "out"
+    _run(path, out)
+    medial, _ = sorted((out / "tasks").glob("tribo--*.nc"))
+    medial.write_bytes(medial.read_bytes()[:100])
+    run = _run(path, out)
+    assert run.stale["tribo"] == 1 and run.executed["tribo"] == 1 and run.skipped["tribo"] == 1
+    with xr.open_dataset(medial) as ds:
+        assert "cache_json" in ds.attrs
+
+
 def test_a_hanging_stage1_child_is_killed_and_recorded_as_failed(tmp_path, monkeypatch):
     pid_file = tmp_path / "grandchild.pid"
     _fake_child(monkeypatch, HANGING_CHILD, str(pid_file))
