@@ -421,6 +421,10 @@ JFO_ROW_UPDATE_MAX = 64
 #: stays exact. 0: every ``g_i != 0`` kept (the exact Jacobian factored). On the rough gait
 #: example ``c1`` (median over the factorisations) 74 -> 51 (1e-1: 48, but 3 more rejected
 #: steps), ``factorise_jfo`` ~15 % cheaper, iterations 1795 -> 1787, results within 3e-9.
+#: Not in the damped full Newton of the steady solves (``factorise_jfo(exact=True)``): there
+#: the dropped terms made the last iterations linear (rate ~0.05); exact, the rough cold
+#: map (``benchmarks/ehl_steady_map.py --rough --cavitation jfo``) took 218 -> 208
+#: iterations, the same central films (session 9; the smooth map has no couplings).
 JFO_COUPLING_DROP_FRACTION = 1e-2
 #: JFO damped (full) Newton of the steady solves: each iterate's film content is projected
 #: onto this range. Every solution lies in it (``1 - theta >= 0`` is a complementarity
@@ -667,8 +671,12 @@ class _Factorisation:
         return self._row_max[1]
 
     # -- JFO: the film content eliminated per node (a pivoted Schur complement) -----------
-    def factorise_jfo(self, parts: _JfoJacobian) -> None:
+    def factorise_jfo(self, parts: _JfoJacobian, exact: bool = False) -> None:
         """Factors of the JFO Jacobian (2N+1) through an N+1 Schur complement.
+
+        ``exact``: factor ``parts`` as they are, without dropping the negligible asperity
+        couplings (:data:`JFO_COUPLING_DROP_FRACTION`): the damped full Newton of the steady
+        solves, whose quadratic convergence needs the exact Jacobian.
 
         Unknowns ``(Q, theta, H0)``; rows: N Reynolds rows, N complementarity rows
         ``phi_i(P_i, 1 - theta_i)``, the load row (``parts``: :class:`_JfoJacobian`). Row
@@ -699,7 +707,7 @@ class _Factorisation:
         a, d, g = parts.pivot_q, parts.pivot_theta, parts.asperity_slope
         cav = np.abs(d) < JFO_SCHUR_PIVOT_THRESHOLD * np.abs(a)
         pivot = np.where(cav, a, d)  # D's diagonal
-        if JFO_COUPLING_DROP_FRACTION > 0.0:  # negligible couplings out of the factored matrix
+        if JFO_COUPLING_DROP_FRACTION > 0.0 and not exact:  # negligible couplings dropped
             weak = np.abs(g) * self._kernel_row_max(kernel) < JFO_COUPLING_DROP_FRACTION * np.abs(
                 pivot
             )
@@ -1964,7 +1972,7 @@ def _newton_damped(
         factors = _Factorisation()
         try:
             if disc.jfo and JFO_SCHUR:  # the N+1 Schur complement, not the 2N+1 LU
-                factors.factorise_jfo(disc.jfo_jacobian(fields, cond))
+                factors.factorise_jfo(disc.jfo_jacobian(fields, cond), exact=True)
             else:
                 factors.factorise(disc.jacobian(fields, cond))
         except (ValueError, np.linalg.LinAlgError) as exc:

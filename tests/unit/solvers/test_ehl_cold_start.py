@@ -155,10 +155,10 @@ def test_grid_sequencing_only_on_fine_graded_grids():
 #: dry-contact start (LineContactDiscretisation.mixed_guess) and the content projected onto
 #: [0, 1] (JFO_NEWTON_CONTENT_RANGE); before both: 15, 13, 11, 10; the mixed start alone:
 #: 11, 10, 10, 10.
-ROUGH_JFO_POINTS = {  # (M, u_m): iterations measured (with the cavitated outlet start)
+ROUGH_JFO_POINTS = {  # (M, u_m): iterations measured (cavitated outlet start, exact Newton)
     (10000.0, 5e-4): 11,
-    (1000.0, 5e-3): 9,
-    (100.0, 5e-2): 9,
+    (1000.0, 5e-3): 8,  # 9 with the chord's dropped couplings
+    (100.0, 5e-2): 8,  # 9 with them
     (10.0, 0.5): 7,  # 8 from the full film at the outlet
 }
 
@@ -178,6 +178,36 @@ def test_rough_jfo_cold_solve_from_the_mixed_start(rough_contact, moes_load, spe
     assert old.newton.iterations >= sol.newton.iterations
     for name in ("central_film_thickness_m", "min_film_thickness_m", "max_total_pressure_Pa"):
         assert getattr(sol.summary, name) == pytest.approx(getattr(old.summary, name), rel=1e-8)
+
+
+@pytest.mark.parametrize(("moes_load", "speed"), [(1000.0, 5e-3), (100.0, 5e-2)])
+def test_steady_newton_factors_the_exact_jacobian(rough_contact, monkeypatch, moes_load, speed):
+    # the chord iteration's dropped asperity couplings (JFO_COUPLING_DROP_FRACTION) make a
+    # full Newton's last iterations linear; the steady solve factors the exact Jacobian
+    w = moes_load * math.sqrt(ETA * 2.0 * speed / (E_REDUCED * R)) * E_REDUCED * R
+    settings = replace(E.STEADY_DEFAULT_SETTINGS, cavitation="jfo")
+    calls = []
+    factorise = E._Factorisation.factorise_jfo
+
+    def spy(self, parts, exact=False):
+        calls.append(exact)
+        factorise(self, parts, exact)
+        if exact:  # nothing dropped: the factored parts are the Jacobian's
+            assert self.schur["parts"] is parts
+
+    monkeypatch.setattr(E._Factorisation, "factorise_jfo", spy)
+    exact = E.solve_steady(rough_contact, w, speed, settings)
+    assert calls and all(calls)
+    monkeypatch.setattr(
+        E._Factorisation, "factorise_jfo", lambda self, parts, exact=False: factorise(self, parts)
+    )
+    dropped = E.solve_steady(rough_contact, w, speed, settings)
+    assert exact.newton.converged and dropped.newton.converged
+    # measured: 9 -> 8 at both points (benchmarks/ehl_steady_map.py --rough --cavitation jfo)
+    assert exact.newton.iterations <= dropped.newton.iterations - 1
+    for name in ("central_film_thickness_m", "min_film_thickness_m", "max_total_pressure_Pa"):
+        expected = getattr(dropped.summary, name)
+        assert getattr(exact.summary, name) == pytest.approx(expected, rel=1e-8)
 
 
 @pytest.mark.parametrize(("moes_load", "speed"), [(1000.0, 0.5), (10.0, 0.5)])
