@@ -165,7 +165,7 @@ def fit_circle(points: np.ndarray, initial: CircleFit | None = None) -> CircleFi
 
     def jacobian(c: np.ndarray) -> np.ndarray:
         # d/d(cx, cy, R) of |q - c| - R: minus the unit vector from the centre, and -1
-        # (analytic: the finite-difference Jacobian was 3/4 of an implant's measuring time)
+        # (analytic: the finite-difference one cost a quarter of measuring DM's implant)
         dx, dy = q[:, 0] - c[0], q[:, 1] - c[1]
         distance = np.hypot(dx, dy)
         safe = np.where(distance > 0.0, distance, 1.0)  # a point at the centre: no direction
