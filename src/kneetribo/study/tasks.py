@@ -318,16 +318,22 @@ def write_msk_record(task: MskTask, *, cycle_files: list[str], wall_time_s: floa
 
 def tribo_result_state(task: TriboTask) -> str:
     """``"hit"`` (its result file matches), ``"missing"`` or ``"stale"``."""
+    return _stored_result(task)[0]
+
+
+def _stored_result(task: TriboTask) -> tuple[str, dict]:
+    """:func:`tribo_result_state` and the result file's attributes (``{}`` if unreadable)."""
     from kneetribo.io.results import read_netcdf_attributes
 
     path = Path(task.result_path)
     if not path.is_file():
-        return MISSING
+        return MISSING, {}
     try:
-        stored = json.loads(read_netcdf_attributes(path)["cache_json"])
+        attributes = read_netcdf_attributes(path)
+        stored = json.loads(attributes["cache_json"])
     except (OSError, ValueError, KeyError):  # unreadable, or written before keys: stale
-        stored = {}
-    return task.key.state(stored)
+        attributes, stored = {}, {}
+    return task.key.state(stored), attributes
 
 
 def deadline_check(timeout_s: float, start: float):
@@ -358,7 +364,7 @@ def execute_tribo_task(task: TriboTask) -> dict:
     """
     import xarray as xr
 
-    from kneetribo.io.results import read_netcdf_attributes, write_netcdf_atomic
+    from kneetribo.io.results import write_netcdf_atomic
     from kneetribo.pipeline import (
         CompartmentInputs,
         KneeReactionCycle,
@@ -366,12 +372,12 @@ def execute_tribo_task(task: TriboTask) -> dict:
     )
 
     task.key.check_code()
-    if tribo_result_state(task) == HIT:
+    state, stored = _stored_result(task)
+    if state == HIT:
         # Dask runs a finished task again when the worker holding its result is lost: the
         # result file is the result, so it is returned, not recomputed (or rewritten)
-        stored_wall_time_s = float(read_netcdf_attributes(task.result_path).get("wall_time_s", 0.0))
         return {"result_path": task.result_path, "wall_time_s": 0.0, "reused": True,
-                "stored_wall_time_s": stored_wall_time_s}  # fmt: skip
+                "stored_wall_time_s": float(stored.get("wall_time_s", 0.0))}  # fmt: skip
     start = time.perf_counter()
     chain = task.chain
     if task.source_kind == "knee_reaction":

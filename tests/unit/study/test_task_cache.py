@@ -150,6 +150,28 @@ def test_an_unreadable_result_file_is_recomputed(tmp_path, monkeypatch):
         assert "cache_json" in ds.attrs
 
 
+def test_a_finished_task_run_again_returns_its_file(tmp_path, monkeypatch):
+    # Dask re-runs a finished task when the worker holding its result is lost: the file is
+    # returned with the wall time it recorded, neither recomputed nor rewritten
+    from kneetribo.study.runner import _StudyRunner
+
+    _fake_child(monkeypatch, FAKE_MSK_CHILD)
+    path, out = _study(tmp_path), tmp_path / "out"
+    runner = _StudyRunner(
+        load_study(path), out, "synchronous", None, lambda m: None, False,
+        (tasks.MSK_TIMEOUT_S, tasks.TRIBO_TIMEOUT_S),
+    )  # fmt: skip
+    runner.execute()
+    task = runner.tribo_tasks[0]
+    written = Path(task.result_path).stat().st_mtime_ns
+    with xr.open_dataset(task.result_path) as ds:
+        recorded = float(ds.attrs["wall_time_s"])
+    again = tasks.execute_tribo_task(task)
+    assert again["reused"] and again["wall_time_s"] == 0.0
+    assert again["stored_wall_time_s"] == recorded > 0.0
+    assert Path(task.result_path).stat().st_mtime_ns == written
+
+
 def test_a_hanging_stage1_child_is_killed_and_recorded_as_failed(tmp_path, monkeypatch):
     pid_file = tmp_path / "grandchild.pid"
     _fake_child(monkeypatch, HANGING_CHILD, str(pid_file))
