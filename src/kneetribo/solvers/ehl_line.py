@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import importlib.util
 import math
 import warnings
 from collections.abc import Callable
@@ -75,6 +76,8 @@ ELASTICITY_MODELS = ("half-space", "layer")
 CAVITATION_MODELS = ("penalty", "jfo")
 #: Grids of :class:`SolverSettings` (``grid``).
 GRID_KINDS = ("auto", "uniform", "graded", "core")
+#: How the JFO chord iteration's per-iteration work runs (:attr:`SolverSettings.kernels`).
+KERNEL_KINDS = ("auto", "numba", "numpy")
 
 
 @dataclass(frozen=True)
@@ -216,6 +219,14 @@ class SolverSettings:
         (:func:`kneetribo.physics.elasticity.nonuniform_influence_matrix`, or
         :func:`kneetribo.physics.layer_elasticity.bonded_layer_nonuniform_influence_matrix`
         for the layer) and finite volumes on the non-uniform cells.
+    kernels : str
+        How the per-iteration work of the JFO chord iteration runs: ``"numba"``, the
+        compiled loops of :mod:`kneetribo.solvers.ehl_kernels` (residual, Schur solve,
+        Woodbury row update, damped update; needs numba, ``pip install "kneetribo[fast]"``);
+        ``"numpy"``, the array code of this module (the reference the kernels are tested
+        against: the same results to rounding); ``"auto"`` (default): ``"numba"`` where
+        numba is installed. Runs resolve it (:func:`resolve_kernels`) and report the kind
+        they used. The penalty model always runs on NumPy.
     """
 
     nodes: int = NUMERICS["nodes"]
@@ -227,8 +238,11 @@ class SolverSettings:
     adaptive_domain: bool = False
     cavitation: str = "jfo"
     grid: str = "auto"
+    kernels: str = "auto"
 
     def __post_init__(self) -> None:
+        if self.kernels not in KERNEL_KINDS:
+            raise ValueError(f"kernels must be one of {KERNEL_KINDS}, got {self.kernels!r}")
         if self.grid not in GRID_KINDS:
             raise ValueError(f"grid must be one of {GRID_KINDS}, got {self.grid!r}")
         if self.cavitation not in CAVITATION_MODELS:
@@ -603,6 +617,69 @@ class _JfoJacobian:
         )
 
 
+def resolve_kernels(kind: str) -> str:
+    """:attr:`SolverSettings.kernels` resolved: ``"auto"`` is ``"numba"`` where numba is
+    installed, else ``"numpy"``."""
+    if kind != "auto":
+        return kind
+    return "numba" if importlib.util.find_spec("numba") is not None else "numpy"
+
+
+def kernel_module(kind: str):
+    """The compiled kernels (:mod:`kneetribo.solvers.ehl_kernels`) for ``kind``, or None
+    (``"numpy"``). Imported here, on the first run that uses them: numba stays out of the
+    import of the package."""
+    if resolve_kernels(kind) == "numpy":
+        return None
+    try:
+        from kneetribo.solvers import ehl_kernels
+    except ImportError as exc:
+        raise ImportError(
+            "SolverSettings(kernels='numba') needs numba: pip install 'kneetribo[fast]' "
+            "(or kernels='numpy')"
+        ) from exc
+    return ehl_kernels
+
+
+@dataclass(frozen=True)
+class _KernelConstants:
+    """What :func:`ehl_kernels.jfo_residual` takes from a discretisation besides its state:
+    the grid as arrays (the uniform grid's scalar spacing too) and the asperity table."""
+
+    spacing: np.ndarray  # N-1 node spacings
+    volumes: np.ndarray  # N-2 interior cell widths
+    weight_pos: np.ndarray  # upwind weights r/2 of faces 1..N-2 (U >= 0) ...
+    weight_neg: np.ndarray  # ... and 0..N-3 (U < 0)
+    table: np.ndarray  # (5, cells): c0, c1, c2, c3, 2 c2 of the F_{5/2} Hermite table
+    lam0: float
+    step: float
+    log_f0: float
+    dlog_f0: float
+
+    @classmethod
+    def of(cls, spacing, n: int) -> _KernelConstants:
+        s = np.ascontiguousarray(np.broadcast_to(np.asarray(spacing, dtype=float), (n - 1,)))
+        if np.ndim(spacing) == 1:
+            weight_pos = reynolds._upwind_weight(s, 1.0)
+            weight_neg = reynolds._upwind_weight(s, -1.0)
+        else:  # the uniform scheme's 1.5 H_up - 0.5 H_upup
+            weight_pos = weight_neg = np.full(n - 2, 0.5)
+        table = greenwood_tripp._f52_table()
+        return cls(
+            spacing=s,
+            volumes=np.ascontiguousarray(
+                np.broadcast_to(reynolds.cell_volumes(spacing), (n - 2,)), dtype=float
+            ),
+            weight_pos=weight_pos,
+            weight_neg=weight_neg,
+            table=np.vstack([table.c0, table.c1, table.c2, table.c3, table.c2_twice]),
+            lam0=table.lam0,
+            step=table.step,
+            log_f0=float(table.log_f[0]),
+            dlog_f0=float(table.dlog_f[0]),
+        )
+
+
 @functools.lru_cache(maxsize=1)
 def _log_f52_grid() -> tuple[np.ndarray, np.ndarray]:
     """``(lambda, log F_{5/2}(lambda))`` on the table's range, ``log F`` ascending."""
@@ -618,7 +695,9 @@ class _Factorisation:
     the partial-pivoting LU keeps the pivots meaningful.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, kernels=None) -> None:
+        #: :mod:`ehl_kernels` (the JFO solve of one right-hand side compiled) or None
+        self.kernels = kernels
         self.lu: tuple[np.ndarray, np.ndarray] | None = None
         self.row_scale: np.ndarray | None = None
         #: JFO Schur complement (:meth:`factorise_jfo`): the arrays of the elimination, or None
@@ -814,6 +893,15 @@ class _Factorisation:
         only is precomputed by :meth:`factorise_jfo`.
         """
         s = self.schur
+        if self.kernels is not None and rhs.ndim == 1:  # several: the NumPy code below
+            compiled = s.get("compiled")
+            if compiled is None:
+                compiled = s["compiled"] = self.kernels.schur_arrays(s, self.row_scale)
+            reduced, y = self.kernels.schur_reduce(rhs, *compiled[0])
+            kept, info = _getrs(*self.lu, reduced, overwrite_b=True)
+            if info != 0:
+                raise ValueError(f"illegal value in {-info}th argument of internal getrs")
+            return self.kernels.schur_complete(kept, y, *compiled[1])
         top = s["parts"].top
         n = top.shape[0] - 1
         vector = rhs.ndim == 1
@@ -959,6 +1047,12 @@ class LineContactDiscretisation:
         else:
             self.sigma = 0.0
             self.asperity_scale = 0.0
+        #: the compiled kernels of the JFO chord iteration (:attr:`SolverSettings.kernels`),
+        #: or None: the NumPy code
+        self.kernels = kernel_module(settings.kernels) if self.jfo else None
+        if self.kernels is not None:
+            self._kernel_constants = _KernelConstants.of(self.spacing, self.n)
+            self.kernel_diagonal = np.diagonal(self.kernel).copy()
 
     def _influence_matrix(self) -> np.ndarray:
         """``K`` of the contact's elastic model on this grid (zero for a rigid contact)."""
@@ -1031,6 +1125,8 @@ class LineContactDiscretisation:
     # -- equations -----------------------------------------------------------------------
     def residual(self, unknowns: np.ndarray, cond: _Conditions) -> tuple[np.ndarray, dict]:
         """Residual vector (N+1) and the intermediate fields used by the Jacobian."""
+        if self.kernels is not None:
+            return self._compiled_residual(unknowns, cond)
         q = unknowns[: self.n]
         h = self.film(unknowns)
         pa, dpa = self.asperity(h)
@@ -1076,6 +1172,53 @@ class LineContactDiscretisation:
             r[:-1] = p
         r[-1] = self.load_weights @ q - cond.load
         return r, {"h": h, "p": p, "pa": pa, "dpa": dpa}
+
+    def _compiled_residual(
+        self, unknowns: np.ndarray, cond: _Conditions
+    ) -> tuple[np.ndarray, dict]:
+        """:meth:`residual` (JFO) by :func:`ehl_kernels.jfo_residual`: the same fields."""
+        n, c = self.n, self._kernel_constants
+        history = cond.rate_history
+        history = (
+            np.full(n, float(history))
+            if np.ndim(history) == 0
+            else np.ascontiguousarray(history, dtype=float)
+        )
+        r, h, p, pa, dpa, fb_p, fb_b, flux, rate = self.kernels.jfo_residual(
+            np.ascontiguousarray(unknowns, dtype=float),
+            self.kernel,
+            self.rigid_gap,
+            c.spacing,
+            c.volumes,
+            c.weight_pos,
+            c.weight_neg,
+            self.eps,
+            float(cond.entrainment),
+            float(cond.rate_coefficient),
+            history,
+            self.load_weights,
+            float(cond.load),
+            self.asperity_scale,
+            self.sigma,
+            c.table,
+            c.lam0,
+            c.step,
+            c.log_f0,
+            c.dlog_f0,
+            reynolds.JFO_SMOOTHING,
+        )
+        fields = {
+            "h": h,
+            "p": p,
+            "pa": pa,
+            "dpa": dpa,
+            "theta": unknowns[n : 2 * n],
+            "fb_p": fb_p,
+            "fb_b": fb_b,
+            "flux": flux,
+            "rate": rate,
+        }
+        return r, fields
 
     def jacobian(self, fields: dict, cond: _Conditions) -> np.ndarray:
         """Exact dense Jacobian (N+1)×(N+1) at the state whose ``fields`` are given
@@ -1969,7 +2112,7 @@ def _newton_damped(
         if not np.all(np.isfinite(r)):
             report.message = "non-finite residual"
             break
-        factors = _Factorisation()
+        factors = _Factorisation(disc.kernels)
         try:
             if disc.jfo and JFO_SCHUR:  # the N+1 Schur complement, not the 2N+1 LU
                 factors.factorise_jfo(disc.jfo_jacobian(fields, cond), exact=True)
@@ -2274,6 +2417,17 @@ def _solve_with_fresh_complementarity(
     # the slopes once, for the pivots and the rows
     fb_p, fb_b = disc._complementarity_slopes(fields)
     dpa = fields["dpa"]
+    if disc.kernels is not None:  # the same, compiled (the columns' solves LAPACK's)
+        changed = disc.kernels.changed_complementarity_rows(
+            fb_p, fb_b, dpa, disc.kernel_diagonal, a_ref, d_ref, JFO_ROW_UPDATE_CHANGE
+        )
+        x0 = factors.solve(r)
+        if changed.size == 0 or changed.size > JFO_ROW_UPDATE_MAX:
+            return x0
+        columns = _update_columns(disc, factors, changed)
+        return disc.kernels.woodbury_correction(
+            x0, changed, columns, fb_p, fb_b, dpa, disc.kernel, a_ref, d_ref, parts.asperity_slope
+        )
     a_new, d_new = disc.complementarity_pivots(fields, (fb_p, fb_b))
     changed = np.flatnonzero(np.abs(a_new - a_ref) + np.abs(d_new - d_ref) > JFO_ROW_UPDATE_CHANGE)
     x0 = factors.solve(r)
@@ -2291,9 +2445,47 @@ def _solve_with_fresh_complementarity(
     v[k, changed] = (fb_p - slope * kernel_rows[k, changed]) - a_ref[changed]
     v[k, n + changed] = -fb_b[changed] - d_ref[changed]
     v[:, -1] = -slope - -slope_ref
-    # w = J^-1 E: its column of a node depends on the factors only, so it is kept with them
-    # (the changed nodes of one factorisation's iterations are mostly the same ones), in a
-    # (2N+1) x N array (column i: node i's) that the columns of w are taken from
+    w = _update_columns(disc, factors, changed).take(changed, axis=1)
+    m = np.eye(changed.size) + v @ w
+    # the k x k system by LAPACK gesv directly (what np.linalg.solve calls, the same
+    # solution to the bit, without its argument handling: ~5 us of a ~10 us call)
+    solution, info = _gesv(m, v @ x0)[2:]
+    if info > 0:
+        raise np.linalg.LinAlgError("Singular matrix")
+    return x0 - w @ solution
+
+
+def _chord_update(
+    disc: LineContactDiscretisation, z: np.ndarray, dz: np.ndarray, film: np.ndarray
+) -> tuple[np.ndarray, float, float]:
+    """The chord iteration's update ``z - damping dz``, its correction norm and damping."""
+    film_change = -(disc.kernel @ dz[: disc.n]) - dz[-1]
+    # the step limit -FILM_THINNING_LIMIT H / dH of the thinning nodes (inf elsewhere)
+    thinning = film_change < 0
+    damping = 1.0
+    if thinning.any():
+        limit = -FILM_THINNING_LIMIT * film[thinning] / film_change[thinning]
+        damping = min(1.0, float(limit.min()))
+    if damping == 1.0:  # the undamped step (most): 1.0 * x is x, to the bit
+        z_new = z - dz
+        thinnest = float((film + film_change).min())
+    else:
+        z_new = z - damping * dz
+        thinnest = float((film + damping * film_change).min())
+    return z_new, disc.correction_norm(dz, z_new, thinnest), damping
+
+
+def _update_columns(
+    disc: LineContactDiscretisation, factors: _Factorisation, changed: np.ndarray
+) -> np.ndarray:
+    """The solves ``J^-1 e_{N+i}`` of the Woodbury row update, column ``i`` node ``i``'s,
+    those of the ``changed`` nodes made where missing.
+
+    ``w = J^-1 E``: a node's column depends on the factors only, so it is kept with them
+    (the changed nodes of one factorisation's iterations are mostly the same ones) in a
+    (2N+1) × N array; the missing ones are solved together (LAPACK's blocked solve).
+    """
+    n, schur = disc.n, factors.schur
     if "update_columns" not in schur:
         schur["update_columns"] = np.empty((disc.size, n))
         schur["update_known"] = np.zeros(n, dtype=bool)
@@ -2304,14 +2496,7 @@ def _solve_with_fresh_complementarity(
         unit[n + missing, np.arange(missing.size)] = 1.0
         columns[:, missing] = factors.solve(unit)
         known[missing] = True
-    w = columns.take(changed, axis=1)
-    m = np.eye(changed.size) + v @ w
-    # the k x k system by LAPACK gesv directly (what np.linalg.solve calls, the same
-    # solution to the bit, without its argument handling: ~5 us of a ~10 us call)
-    solution, info = _gesv(m, v @ x0)[2:]
-    if info > 0:
-        raise np.linalg.LinAlgError("Singular matrix")
-    return x0 - w @ solution
+    return columns
 
 
 def _newton_chord(
@@ -2378,21 +2563,12 @@ def _newton_chord(
             dz = _solve_with_fresh_complementarity(disc, factors, r, fields)
         else:
             dz = factors.solve(r)
-        film = fields["h"]
-        film_change = -(disc.kernel @ dz[: disc.n]) - dz[-1]
-        # the step limit -FILM_THINNING_LIMIT H / dH of the thinning nodes (inf elsewhere)
-        thinning = film_change < 0
-        damping = 1.0
-        if thinning.any():
-            limit = -FILM_THINNING_LIMIT * film[thinning] / film_change[thinning]
-            damping = min(1.0, float(limit.min()))
-        if damping == 1.0:  # the undamped step (most): 1.0 * x is x, to the bit
-            z_new = z - dz
-            thinnest = float((film + film_change).min())
+        if disc.kernels is not None:  # the same update, compiled
+            z_new, size, damping = disc.kernels.chord_update(
+                z, dz, fields["h"], disc.kernel, FILM_THINNING_LIMIT, CORRECTION_NORM_FLOOR
+            )
         else:
-            z_new = z - damping * dz
-            thinnest = float((film + damping * film_change).min())
-        size = disc.correction_norm(dz, z_new, thinnest)
+            z_new, size, damping = _chord_update(disc, z, dz, fields["h"])
         report.iterations = it
         report.last_correction = size
         theta = size / previous if math.isfinite(previous) else math.nan
@@ -2509,6 +2685,8 @@ def solve_steady(
     settings = settings or STEADY_DEFAULT_SETTINGS
     if settings.grid == "auto":  # one load: its Hertz edges are the graded grid's
         settings = replace(settings, grid="graded")
+    if settings.kernels == "auto":  # the solution says which ran
+        settings = replace(settings, kernels=resolve_kernels(settings.kernels))
     if not (math.isfinite(load_per_length_N_per_m) and load_per_length_N_per_m > 0):
         raise ValueError(f"load per length must be > 0, got {load_per_length_N_per_m} N/m")
     u = float(entrainment_velocity_m_per_s)

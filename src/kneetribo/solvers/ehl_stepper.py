@@ -246,6 +246,10 @@ class TransientStepper:
             self.settings = dataclasses.replace(
                 self.settings, grid=automatic_grid(self.inputs.load_per_length_N_per_m)
             )
+        if self.settings.kernels == "auto":  # resolved once, as the grid
+            self.settings = dataclasses.replace(
+                self.settings, kernels=_ehl.resolve_kernels(self.settings.kernels)
+            )
         self.progress = progress
         self.disc = self._discretisation()
         sc = self.disc.scales
@@ -254,7 +258,7 @@ class TransientStepper:
         self.span = self.t_end - self.t0
         self.dt_max = self.span / self.time_settings.min_steps
         self.dt_min = self.dt_max * self.time_settings.min_step_fraction
-        self.factors = _ehl._Factorisation()
+        self.factors = _ehl._Factorisation(self.disc.kernels)
         if isinstance(_factors, np.ndarray):  # JFO: the Jacobian of the Schur factors
             self.factors.factorise_jfo(_ehl._JfoJacobian.from_full(_factors, self.disc.kernel))
         elif _factors is not None:

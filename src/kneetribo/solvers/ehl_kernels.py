@@ -1,0 +1,453 @@
+"""Compiled kernels of the JFO chord iteration (numba), the per-iteration work of
+:func:`kneetribo.solvers.ehl_line._newton_chord`.
+
+The NumPy code of :mod:`kneetribo.solvers.ehl_line` spends most of a transient run in
+interpreter overhead: some 200 array operations per Newton iteration on arrays of 201-403
+entries, each costing more to dispatch than to compute (docs/solver.md, "How far from the
+floor"). These kernels do the same arithmetic in loops compiled by numba, per iteration:
+
+- :func:`jfo_residual` — :meth:`LineContactDiscretisation.residual` with JFO cavitation
+  (film, Greenwood–Tripp asperity pressure, face fluxes, cell balances, Fischer–Burmeister
+  rows, load row) and the fields the Jacobian and the stop use;
+- :func:`schur_reduce`, :func:`schur_complete` — :meth:`_Factorisation._solve_jfo` (the
+  Schur-complement solve) before and after LAPACK's ``getrs`` on the Schur complement;
+- :func:`changed_complementarity_rows`, :func:`woodbury_correction` — the Woodbury update
+  of the complementarity rows that changed (:func:`ehl_line._solve_with_fresh_complementarity`;
+  its solves for the update's columns, several right-hand sides at once, stay LAPACK's);
+- :func:`chord_update` — the damped update, its film and the correction norm.
+
+The factorisations stay in NumPy/LAPACK (:meth:`_Factorisation.factorise_jfo`), whose
+arrays :func:`schur_arrays` hands to the kernels. The NumPy code stays the reference: the
+kernels agree with it to rounding (not to the bit: sums run in another order, the
+triangular solves are these loops, not LAPACK's), which ``tests/unit/solvers/
+test_ehl_kernels.py`` checks piece by piece and on whole runs. ``SolverSettings(kernels=
+"numpy")`` runs without them.
+
+Compiled on first use and cached on disk (``cache=True``: ``__pycache__`` next to this
+file, or numba's user-wide cache where that is read-only), so a process pays the
+compilation once per installation and machine, then ~0.1 s to load.
+
+This module imports numba; :mod:`kneetribo.solvers.ehl_line` imports it only when a run
+uses the kernels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# ----------------------------------------------------------------------------------------
+# Dense LU solve with LAPACK getrf's factors (column sweeps on the Fortran-ordered factors)
+# ----------------------------------------------------------------------------------------
+
+
+@njit(cache=True, boundscheck=False)
+def lu_solve_inplace(lu, piv, b):  # pragma: no cover - compiled
+    """Solve ``A x = b`` in place from getrf's ``(lu, piv)`` (0-based pivots), ``b`` (n, m).
+
+    The substitutions run down the columns of the Fortran-ordered factors (contiguous) and
+    update all right-hand sides at once (rows of ``b``).
+    """
+    n = lu.shape[0]
+    m = b.shape[1]
+    for i in range(n):
+        p = piv[i]
+        if p != i:
+            for c in range(m):
+                t = b[i, c]
+                b[i, c] = b[p, c]
+                b[p, c] = t
+    # the right-hand sides innermost (contiguous rows of b), the factors' columns outside
+    for j in range(n):
+        for i in range(j + 1, n):
+            lij = lu[i, j]
+            for c in range(m):
+                b[i, c] -= lij * b[j, c]
+    for j in range(n - 1, -1, -1):
+        ujj = lu[j, j]
+        for c in range(m):
+            b[j, c] /= ujj
+        for i in range(j):
+            uij = lu[i, j]
+            for c in range(m):
+                b[i, c] -= uij * b[j, c]
+
+
+# ----------------------------------------------------------------------------------------
+# Residual
+# ----------------------------------------------------------------------------------------
+
+
+@njit(cache=True, boundscheck=False)
+def _f52_with_derivative(lam, table, lam0, step, log_f0, dlog_f0):  # pragma: no cover
+    """:func:`kneetribo.physics.greenwood_tripp.f52_with_derivative` for one array.
+
+    ``table``: (5, cells) rows ``c0, c1, c2, c3, 2 c2`` of the Hermite cells."""
+    cells = table.shape[1]
+    last = cells  # the table's last node index
+    value = np.empty(lam.size)
+    slope = np.empty(lam.size)
+    for k in range(lam.size):
+        u = (lam[k] - lam0) / step
+        if u > last:  # beyond the table: no asperity contact
+            value[k] = 0.0
+            slope[k] = 0.0
+            continue
+        if u < 0.0:  # linear extrapolation of log F
+            log_f = log_f0 + (lam[k] - lam0) * dlog_f0
+            dlog_f = dlog_f0
+        else:
+            cell = np.floor(u)
+            if cell > last - 1:
+                cell = last - 1
+            t = u - cell
+            if t > 1.0:
+                t = 1.0
+            i = int(cell)
+            c1 = table[1, i]
+            c3 = table[3, i]
+            log_f = ((c3 * t + table[2, i]) * t + c1) * t + table[0, i]
+            dlog_f = ((3.0 * t) * c3 + table[4, i]) * t + c1
+            dlog_f /= step
+        f = np.exp(log_f)
+        value[k] = f
+        slope[k] = dlog_f * f
+    return value, slope
+
+
+@njit(cache=True, boundscheck=False)
+def jfo_residual(
+    z,
+    kernel,
+    rigid_gap,
+    spacing,
+    volumes,
+    weight_pos,
+    weight_neg,
+    eps,
+    entrainment,
+    rate_coefficient,
+    rate_history,
+    load_weights,
+    load,
+    asperity_scale,
+    sigma,
+    table,
+    lam0,
+    step,
+    log_f0,
+    dlog_f0,
+    smoothing,
+):  # pragma: no cover - compiled
+    """The JFO residual (2N+1) and its fields ``(h, p, pa, dpa, fb_p, fb_b, flux, rate)``.
+
+    ``spacing`` (N-1) the node spacings, ``volumes`` (N-2) the interior cell widths,
+    ``weight_pos``/``weight_neg`` the second-order upwind weights ``r/2`` of the faces
+    1..N-2 (``U >= 0``) and 0..N-3 (``U < 0``); ``rate_history`` (N).
+    """
+    n = rigid_gap.size
+    q = z[:n]
+    h = kernel @ q
+    h0 = z[2 * n]
+    for i in range(n):
+        h[i] = h0 + rigid_gap[i] + h[i]
+    if asperity_scale != 0.0:
+        lam = np.empty(n)
+        for i in range(n):
+            lam[i] = h[i] / sigma
+        pa, dpa = _f52_with_derivative(lam, table, lam0, step, log_f0, dlog_f0)
+        for i in range(n):
+            pa[i] *= asperity_scale
+            dpa[i] = asperity_scale * dpa[i] / sigma
+    else:
+        pa = np.zeros(n)
+        dpa = np.zeros(n)
+    p = np.empty(n)
+    for i in range(n):
+        p[i] = q[i] - pa[i]
+    theta = z[n : 2 * n]
+    rate = np.empty(n)
+    for i in range(n):
+        rate[i] = rate_coefficient * theta[i] * h[i] + rate_history[i]
+    # face fluxes: eps <H³> dP/dX - U theta_up H_face
+    flux = np.empty(n - 1)
+    u = entrainment
+    for f in range(n - 1):
+        h3 = 0.5 * (h[f] ** 3 + h[f + 1] ** 3)
+        poiseuille = eps * h3 * (p[f + 1] - p[f]) / spacing[f]
+        if u >= 0.0:
+            if f == 0:
+                face = h[0]
+            else:
+                face = h[f] + weight_pos[f - 1] * (h[f] - h[f - 1])
+            couette = face * theta[f]
+        else:
+            if f == n - 2:
+                face = h[n - 1]
+            else:
+                face = h[f + 1] + weight_neg[f] * (h[f + 1] - h[f + 2])
+            couette = face * theta[f + 1]
+        flux[f] = poiseuille - u * couette
+    r = np.empty(2 * n + 1)
+    for i in range(1, n - 1):
+        r[i] = flux[i] - flux[i - 1] - volumes[i - 1] * rate[i]
+    r[0] = p[0]
+    r[n - 1] = p[n - 1]
+    fb_p = np.empty(n)
+    fb_b = np.empty(n)
+    s2 = smoothing * smoothing
+    for i in range(n):
+        a = p[i]
+        b = 1.0 - theta[i]
+        root = np.sqrt(a * a + b * b + s2)
+        r[n + i] = a + b - root
+        fb_p[i] = 1.0 - a / root
+        fb_b[i] = 1.0 - b / root
+    r[n] = theta[0] - 1.0
+    r[2 * n - 1] = theta[n - 1] - 1.0
+    total = 0.0
+    for i in range(n):
+        total += load_weights[i] * q[i]
+    r[2 * n] = total - load
+    return r, h, p, pa, dpa, fb_p, fb_b, flux, rate
+
+
+# ----------------------------------------------------------------------------------------
+# The Schur-complement solve and its Woodbury update
+# ----------------------------------------------------------------------------------------
+
+
+@njit(cache=True, boundscheck=False)
+def schur_reduce(
+    rhs,
+    top,
+    pivot,
+    c0_mask,
+    full_mask,
+    c1,
+    g_c1,
+    k_c1,
+    c1_lu,
+    c1_piv,
+    fg,
+    g_over_d_fg,
+    k_fg,
+    band_offsets,
+    bands,
+    row_scale,
+):  # pragma: no cover - compiled
+    """The first half of :meth:`_Factorisation._solve_jfo` for one right-hand side (2N+1):
+    ``y = D^-1 r_c`` (the eliminated unknowns' part, N) and the Schur system's scaled
+    right-hand side (N+1), which LAPACK's getrs solves (:func:`schur_complete` follows)."""
+    n = top.shape[0] - 1
+    y = np.empty(n)  # the eliminated unknowns
+    for i in range(n):
+        y[i] = rhs[n + i] / pivot[i]
+    q = np.zeros(n + 1)  # y on the eliminated Q (cavitated nodes); H0: 0
+    for i in range(n):
+        if c0_mask[i] != 0.0:
+            q[i] = y[i]
+    if c1.size:
+        rhs_c1 = np.empty((c1.size, 1))
+        coupling = k_c1 @ q[:n]
+        for k in range(c1.size):
+            rhs_c1[k, 0] = g_c1[k] * coupling[k] + rhs[n + c1[k]]
+        lu_solve_inplace(c1_lu, c1_piv, rhs_c1)
+        for k in range(c1.size):
+            y[c1[k]] = rhs_c1[k, 0]
+            q[c1[k]] = rhs_c1[k, 0]
+    if fg.size:
+        add = k_fg @ q[:n]
+        for k in range(fg.size):
+            y[fg[k]] += g_over_d_fg[k] * add[k]
+    product = top @ q
+    reduced = np.empty((n + 1, 1))
+    for i in range(n):
+        reduced[i, 0] = rhs[i] - product[i]
+    reduced[n, 0] = rhs[2 * n] - product[n]
+    for b in range(band_offsets.size):
+        o = band_offsets[b]
+        lo = max(0, -o)
+        hi = n - max(0, o)
+        for i in range(lo, hi):
+            if full_mask[i + o] != 0.0:
+                reduced[i, 0] -= bands[b, i] * y[i + o]
+    for i in range(n + 1):
+        reduced[i, 0] *= row_scale[i]
+    return reduced, y
+
+
+@njit(cache=True, boundscheck=False)
+def schur_complete(kept, y, y_diag, c1, y_c1, fg, y_fg, order):  # pragma: no cover
+    """The second half of :meth:`_Factorisation._solve_jfo`: ``x_elim = y - Y x_kept`` and
+    the solution (2N+1) in the unknowns' order from the Schur solution ``kept`` (N+1, 1)."""
+    n = y.size
+    k = kept[:, 0].copy()
+    for i in range(n):
+        y[i] -= y_diag[i] * k[i]
+    if c1.size:
+        sub = y_c1 @ k
+        for j in range(c1.size):
+            y[c1[j]] -= sub[j]
+    if fg.size:
+        sub = y_fg @ k
+        for j in range(fg.size):
+            y[fg[j]] -= sub[j]
+    x = np.empty(2 * n + 1)
+    for j in range(2 * n + 1):
+        s = order[j]
+        x[j] = k[s] if s <= n else y[s - n - 1]
+    return x
+
+
+@njit(cache=True, boundscheck=False)
+def changed_complementarity_rows(
+    fb_p, fb_b, dpa, kernel_diagonal, a_ref, d_ref, change_threshold
+):  # pragma: no cover - compiled
+    """The nodes whose complementarity pivots moved by more than ``change_threshold`` since
+    the factorisation (:func:`ehl_line._solve_with_fresh_complementarity`).
+
+    ``fb_p``, ``fb_b``: the complementarity slopes with the end rows set (``theta = 1``);
+    ``a_ref``, ``d_ref``: the factored pivots on ``Q`` and ``theta``.
+    """
+    n = fb_p.size
+    changed = np.empty(n, dtype=np.intp)
+    count = 0
+    for i in range(n):
+        a_new = fb_p[i] * (1.0 - dpa[i] * kernel_diagonal[i])
+        d_new = -fb_b[i]
+        if abs(a_new - a_ref[i]) + abs(d_new - d_ref[i]) > change_threshold:
+            changed[count] = i
+            count += 1
+    return changed[:count]
+
+
+@njit(cache=True, boundscheck=False)
+def woodbury_correction(
+    x0, changed, columns, fb_p, fb_b, dpa, kernel, a_ref, d_ref, slope_ref
+):  # pragma: no cover - compiled
+    """The chord correction with the ``changed`` complementarity rows taken at the current
+    iterate, from the plain one ``x0`` and the solves ``columns[:, i] = J^-1 e_{N+i}``
+    (:func:`ehl_line._solve_with_fresh_complementarity`'s Woodbury formula)."""
+    n = fb_p.size
+    size = 2 * n + 1
+    count = changed.size
+    # v: the current complementarity rows of the changed nodes less the factored ones
+    v = np.zeros((count, size))
+    for k in range(count):
+        i = changed[k]
+        slope = fb_p[i] * dpa[i]
+        for col in range(n):
+            v[k, col] = -slope * kernel[i, col] - -slope_ref[i] * kernel[i, col]
+        v[k, i] = (fb_p[i] - slope * kernel[i, i]) - a_ref[i]
+        v[k, n + i] = -fb_b[i] - d_ref[i]
+        v[k, size - 1] = -slope - -slope_ref[i]
+    w = np.empty((size, count))
+    for row in range(size):
+        for k in range(count):
+            w[row, k] = columns[row, changed[k]]
+    capacitance = v @ w
+    for k in range(count):
+        capacitance[k, k] += 1.0
+    solution = np.linalg.solve(capacitance, v @ x0)
+    return x0 - w @ solution
+
+
+def schur_arrays(schur: dict, row_scale: np.ndarray) -> tuple[tuple, tuple]:
+    """The arguments of :func:`schur_reduce` (after ``rhs``) and of :func:`schur_complete`
+    (after ``kept, y``) from :meth:`_Factorisation.factorise_jfo`'s ``schur`` dict: made
+    once per factorisation, as contiguous arrays of fixed types (one compiled
+    specialisation)."""
+    top = schur["parts"].top
+    n = top.shape[0] - 1
+    c1, fg = schur["c1"].astype(np.intp), schur["fg"].astype(np.intp)
+    if c1.size:
+        c1_lu, c1_piv = schur["c1_lu"]
+        k_c1 = np.ascontiguousarray(schur["k_c1"])
+        y_c1 = np.ascontiguousarray(schur["y_c1"])
+    else:
+        c1_lu, c1_piv = np.empty((0, 0), order="F"), np.empty(0, dtype=np.int32)
+        k_c1, y_c1 = np.empty((0, n)), np.empty((0, n + 1))
+    if fg.size:
+        k_fg, y_fg = np.ascontiguousarray(schur["k_fg"]), np.ascontiguousarray(schur["y_fg"])
+    else:
+        k_fg, y_fg = np.empty((0, n)), np.empty((0, n + 1))
+    bands = np.zeros((len(schur["bands"]), n))
+    offsets = np.empty(len(schur["bands"]), dtype=np.intp)
+    for k, (lo, hi, band, o) in enumerate(schur["bands"]):
+        bands[k, lo:hi] = band[:, 0]
+        offsets[k] = o
+    reduce_args = (
+        np.ascontiguousarray(top),
+        schur["pivot_col"][:, 0].copy(),
+        schur["c0_mask_col"][:, 0].copy(),
+        schur["full_mask_col"][:, 0].copy(),
+        c1,
+        schur["g_c1_col"][:, 0].copy(),
+        k_c1,
+        np.asfortranarray(c1_lu),
+        c1_piv.astype(np.int32),
+        fg,
+        schur["g_over_d_fg_col"][:, 0].copy(),
+        k_fg,
+        offsets,
+        bands,
+        np.ascontiguousarray(row_scale),
+    )
+    complete_args = (
+        schur["y_diag_col"][:, 0].copy(),
+        c1,
+        y_c1,
+        fg,
+        y_fg,
+        schur["order"].astype(np.intp),
+    )
+    return reduce_args, complete_args
+
+
+# ----------------------------------------------------------------------------------------
+# The chord update
+# ----------------------------------------------------------------------------------------
+
+
+@njit(cache=True, boundscheck=False)
+def chord_update(z, dz, h, kernel, thinning_limit, norm_floor):  # pragma: no cover
+    """The damped update of one chord iteration (JFO unknowns ``(Q, theta, H0)``).
+
+    Returns ``(z_new, size, damping)``: the damping keeps every node's film above
+    ``1 - thinning_limit`` of its value; ``size`` is
+    :meth:`LineContactDiscretisation.correction_norm` of ``dz`` at ``z_new`` with the
+    thinnest film of the damped update.
+    """
+    n = h.size
+    change = kernel @ dz[:n]
+    dh0 = dz[2 * n]
+    damping = 1.0
+    for i in range(n):
+        change[i] = -change[i] - dh0
+        if change[i] < 0.0:
+            limit = -thinning_limit * h[i] / change[i]
+            if limit < damping:
+                damping = limit
+    z_new = np.empty(z.size)
+    if damping == 1.0:
+        for j in range(z.size):
+            z_new[j] = z[j] - dz[j]
+    else:
+        for j in range(z.size):
+            z_new[j] = z[j] - damping * dz[j]
+    thinnest = np.inf
+    q_scale = 0.0
+    dq = 0.0
+    dtheta = 0.0
+    for i in range(n):
+        film = h[i] + damping * change[i] if damping != 1.0 else h[i] + change[i]
+        if film < thinnest:
+            thinnest = film
+        q_scale = max(q_scale, abs(z_new[i]))
+        dq = max(dq, abs(dz[i]))
+        dtheta = max(dtheta, abs(dz[n + i]))
+    q_scale = max(q_scale, norm_floor)
+    h_scale = max(thinnest, norm_floor)
+    size = max(max(dq / q_scale, abs(dh0) / h_scale), dtheta)
+    return z_new, size, damping
