@@ -1,0 +1,206 @@
+"""The compiled kernels of the JFO chord iteration against the NumPy code they replace.
+
+:mod:`kneetribo.solvers.ehl_kernels` does the arithmetic of
+:meth:`LineContactDiscretisation.residual`, :meth:`_Factorisation._solve_jfo`,
+:func:`_solve_with_fresh_complementarity` and the chord update in compiled loops; the
+NumPy code (``SolverSettings(kernels="numpy")``) is the reference. Piece by piece on
+states and factorisations of a real run, then whole runs.
+"""
+
+from __future__ import annotations
+
+import builtins
+import dataclasses
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from kneetribo.examples import gait_like_cycle  # noqa: E402
+from kneetribo.parameters import asperity_set  # noqa: E402
+from kneetribo.solvers import ehl_kernels  # noqa: E402
+from kneetribo.solvers import ehl_line as E  # noqa: E402
+from kneetribo.solvers.ehl_stepper import RunStatus, TransientStepper  # noqa: E402
+
+LENGTH = 0.0283
+LIMITS = (E.FILM_THINNING_LIMIT, E.CORRECTION_NORM_FLOOR)
+
+
+@pytest.fixture(scope="module")
+def gait_args():
+    cycle = gait_like_cycle(samples=101)
+    contact = E.LineContact(0.1102, 1.669e9, 0.1, 1.95e-6, asperity_set("calibrated-marian2023"))
+    return (
+        contact,
+        cycle.time_s,
+        cycle.load_N / LENGTH,
+        cycle.entrainment_velocity_m_per_s,
+        cycle.sliding_velocity_m_per_s,
+    )
+
+
+def _run(gait_args, kernels: str, nodes: int = 101):
+    stepper = TransientStepper(
+        *gait_args,
+        settings=E.SolverSettings(nodes=nodes, kernels=kernels),
+        time_settings=E.TimeSettings(min_steps=100),
+    )
+    assert stepper.run() == RunStatus.COMPLETED
+    return stepper
+
+
+@pytest.fixture(scope="module")
+def numpy_run_calls(gait_args):
+    """Every 4th Woodbury chord solve of a NumPy run: its discretisation, the factors'
+    state, the residual and fields, and the NumPy correction."""
+    calls = []
+    original = E._solve_with_fresh_complementarity
+
+    def spy(disc, factors, r, fields):
+        dz = original(disc, factors, r, fields)
+        if len(calls) < 400:
+            schur = {k: v for k, v in factors.schur.items() if not k.startswith("update_")}
+            calls.append((disc, schur, factors.lu, factors.row_scale, r.copy(), fields, dz))
+        return dz
+
+    E._solve_with_fresh_complementarity = spy
+    try:
+        stepper = _run(gait_args, "numpy")
+    finally:
+        E._solve_with_fresh_complementarity = original
+    return stepper, calls[::4]
+
+
+def _compiled_twin(disc):
+    """A discretisation equal to ``disc`` but for its kernels (the compiled ones)."""
+    twin = E.LineContactDiscretisation(
+        disc.contact, dataclasses.replace(disc.settings, kernels="numba"), disc.scales
+    )
+    assert twin.kernels is ehl_kernels and disc.kernels is None
+    np.testing.assert_array_equal(twin.kernel, disc.kernel)
+    return twin
+
+
+def _factors(schur, lu, row_scale, kernels):
+    factors = E._Factorisation(kernels)
+    factors.schur, factors.lu, factors.row_scale = dict(schur), lu, row_scale
+    return factors
+
+
+@pytest.mark.parametrize("grid", ["core", "uniform", "graded"])
+@pytest.mark.parametrize("rough", [False, True])
+@pytest.mark.parametrize("entrainment", [0.7, -0.7, 0.0])
+def test_residual_and_fields_match_numpy(rough, grid, entrainment):
+    contact = E.LineContact(
+        0.1102, 1.669e9, 0.1, 1.95e-6 if rough else 0.0, asperity_set("calibrated-marian2023")
+    )
+    settings = E.SolverSettings(nodes=61, grid=grid, kernels="numpy")
+    disc = E._discretise(contact, settings, 35.3e3, 0.05)
+    twin = _compiled_twin(disc)
+    rng = np.random.default_rng(3)
+    pressure = disc.hertz_guess(1.2, 1.0)[: disc.n] * (1 + 0.1 * rng.standard_normal(disc.n))
+    content = rng.uniform(0.3, 1.0, disc.n)
+    # the separation: a thinnest film of one roughness (rough: asperity contact in the
+    # middle, none far out) or of 2 film units (smooth)
+    thinnest = float(disc.film(disc.state(pressure, 0.0, content)).min())
+    z = disc.state(pressure, (disc.sigma if rough else 2.0) - thinnest, content)
+    for history in (0.0, rng.standard_normal(disc.n)):
+        cond = E._Conditions(entrainment, 1.3, rate_coefficient=2.5, rate_history=history)
+        r_np, f_np = disc.residual(z, cond)
+        r_nb, f_nb = twin.residual(z, cond)
+        flow = np.max(np.abs(f_np["flux"]))  # the balances are differences of fluxes
+        np.testing.assert_allclose(
+            r_nb[1 : disc.n - 1], r_np[1 : disc.n - 1], rtol=0, atol=1e-13 * flow
+        )
+        np.testing.assert_allclose(r_nb, r_np, rtol=1e-12, atol=1e-13 * flow)
+        assert f_nb.keys() == f_np.keys()
+        for name in f_np:
+            scale = max(np.max(np.abs(f_np[name])), 1e-300)
+            np.testing.assert_allclose(
+                f_nb[name], f_np[name], rtol=0, atol=1e-13 * scale, err_msg=name
+            )
+        if rough:  # the asperity table is used, beyond its range too (thick films: 0)
+            assert np.any(f_np["pa"] > 0) and np.any(f_np["pa"] == 0)
+
+
+def test_schur_solve_matches_numpy(numpy_run_calls):
+    _, calls = numpy_run_calls
+    assert any(s["c1"].size for _, s, *_ in calls) and any(s["fg"].size for _, s, *_ in calls)
+    for _disc, schur, lu, row_scale, r, _fields, _dz in calls:
+        x_np = _factors(schur, lu, row_scale, None).solve(r)
+        x_nb = _factors(schur, lu, row_scale, ehl_kernels).solve(r)
+        np.testing.assert_allclose(x_nb, x_np, rtol=0, atol=1e-11 * np.max(np.abs(x_np)))
+
+
+def test_woodbury_row_update_matches_numpy(numpy_run_calls):
+    _, calls = numpy_run_calls
+    updated = 0
+    for disc, schur, lu, row_scale, r, fields, dz in calls:
+        twin = _compiled_twin(disc)
+        factors = _factors(schur, lu, row_scale, ehl_kernels)
+        dz_nb = E._solve_with_fresh_complementarity(twin, factors, r, fields)
+        np.testing.assert_allclose(dz_nb, dz, rtol=0, atol=1e-10 * np.max(np.abs(dz)))
+        updated += "update_columns" in factors.schur  # rows were updated, not only solved
+    assert updated >= 10
+
+
+def test_chord_update_matches_numpy(numpy_run_calls):
+    _, calls = numpy_run_calls
+    rng = np.random.default_rng(5)
+    damped = 0
+    for disc, _schur, _lu, _row_scale, _r, fields, dz in calls[:40]:
+        z = rng.standard_normal(disc.size)
+        for scale in (1.0, 1e3):  # 1e3: the film limit damps the step
+            z_np, size_np, damping_np = E._chord_update(disc, z, scale * dz, fields["h"])
+            z_nb, size_nb, damping_nb = ehl_kernels.chord_update(
+                z,
+                scale * dz,
+                fields["h"],
+                disc.kernel,
+                E.FILM_THINNING_LIMIT,
+                E.CORRECTION_NORM_FLOOR,
+            )
+            assert damping_nb == pytest.approx(damping_np, rel=1e-12)
+            assert size_nb == pytest.approx(size_np, rel=1e-12)
+            np.testing.assert_allclose(z_nb, z_np, rtol=1e-12, atol=1e-14)
+            damped += damping_np < 1.0
+    assert damped > 0
+
+
+def test_a_run_with_the_kernels_is_the_numpy_run_to_rounding(gait_args, numpy_run_calls):
+    reference, _ = numpy_run_calls
+    compiled = _run(gait_args, "numba")
+    a, b = reference.solution(), compiled.solution()
+    assert b.settings.kernels == "numba" and a.settings.kernels == "numpy"
+    # the same steps, iterations and factorisations: the decisions of the step control
+    # and of the chord iteration are not moved by rounding on this run
+    np.testing.assert_allclose(b.time_s, a.time_s, rtol=1e-10)  # step sizes: rounding
+    np.testing.assert_array_equal(b.newton_iterations, a.newton_iterations)
+    np.testing.assert_array_equal(b.factorisations, a.factorisations)
+    for name in ("fluid_pressure_Pa", "asperity_pressure_Pa", "film_thickness_m"):
+        x, y = getattr(a.profiles, name), getattr(b.profiles, name)
+        np.testing.assert_allclose(y, x, rtol=0, atol=1e-9 * np.max(np.abs(x)), err_msg=name)
+
+
+def test_auto_resolves_to_what_is_installed(monkeypatch):
+    assert E.resolve_kernels("auto") == "numba"
+    assert E.resolve_kernels("numpy") == "numpy"
+    monkeypatch.setattr(E.importlib.util, "find_spec", lambda name: None)
+    assert E.resolve_kernels("auto") == "numpy"
+    with pytest.raises(ValueError, match="kernels must be one of"):
+        E.SolverSettings(kernels="fortran")
+
+
+def test_numba_requested_but_missing_says_what_to_install(monkeypatch):
+    real_import = builtins.__import__
+
+    def no_kernels(name, globals=None, locals=None, fromlist=(), level=0):
+        if name == "kneetribo.solvers" and fromlist and "ehl_kernels" in fromlist:
+            raise ImportError("No module named 'numba'")
+        return real_import(name, globals, locals, fromlist, level)
+
+    monkeypatch.setattr(builtins, "__import__", no_kernels)
+    with pytest.raises(ImportError, match=r"kneetribo\[fast\]"):
+        E.kernel_module("numba")
+    assert E.kernel_module("numpy") is None
