@@ -308,7 +308,10 @@ class Study:
             asperity_parameters=self.asperity_parameters(),
             solid_friction_coefficient=c.roughness.solid_friction_coefficient,
             solver=SolverSettings(
-                nodes=c.solver.nodes, cavitation=c.solver.cavitation, grid=c.solver.grid
+                nodes=c.solver.nodes,
+                cavitation=c.solver.cavitation,
+                grid=c.solver.grid,
+                kernels=c.solver.kernels,
             ),
             initial_separation_m=c.solver.initial_separation_m,
             elasticity=c.solver.elasticity,

@@ -208,6 +208,11 @@ class SolverConfig(_Strict):
     cavitation: Literal["penalty", "jfo"] = Field(
         default=_dataclass_default("kneetribo.solvers.ehl_line", "SolverSettings",
                                    "cavitation"))
+    #: "auto" (default: "numba" where numba is installed), "numba" (the chord iteration's
+    #: compiled kernels) or "numpy" (the array code they are tested against: the same
+    #: results to rounding; kneetribo.solvers.ehl_line.SolverSettings.kernels).
+    kernels: Literal["auto", "numba", "numpy"] = Field(
+        default=_dataclass_default("kneetribo.solvers.ehl_line", "SolverSettings", "kernels"))
     #: Start every run from this rigid-body separation at zero pressure [m] (a squeeze film)
     #: instead of the steady state at the first time; unset: the steady state, or the
     #: solver's automatic separation where none exists.

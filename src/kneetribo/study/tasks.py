@@ -432,6 +432,7 @@ def execute_tribo_task(task: TriboTask) -> dict:
             # the grid the run used: "auto" resolved, the nodes after a refinement on a stall
             "solver_grid": sol.settings.grid,
             "solver_nodes": sol.settings.nodes,
+            "solver_kernels": sol.settings.kernels,  # "auto" resolved: numba or numpy
             "wall_time_s": time.perf_counter() - start,
             "kneetribo_version": __version__,
             "chain": json.dumps(_chain_description(chain), sort_keys=True, default=str),
