@@ -8,8 +8,10 @@ loads ("one core"), and the Greenwood–Tripp table is built and each cycle run 
 timing (best of ``--repeats``).
 
 The gait cycle (built-in example, rough, 28.3 mm contact) runs at the package's default
-settings — JFO cavitation, the core grid, ``TimeSettings()`` (``min_steps`` 250, unless
-``--min-steps``) — and again with ``cavitation="penalty"``. The steady solve compares like
+settings — JFO cavitation, the core grid, the compiled kernels where numba is installed
+(``kernels="auto"``), ``TimeSettings()`` (``min_steps`` 250, unless ``--min-steps``) —, again
+with ``kernels="numpy"`` (``cycle_kernels_speedup``: the NumPy run's time over the default's)
+and with ``cavitation="penalty"``. The steady solve compares like
 with like: the reference's model (penalty cavitation, uniform grid on [-4, 4]).
 """
 
@@ -52,17 +54,22 @@ def main(argv: list[str] | None = None) -> int:
     cycle = gait_like_cycle()
     length = 0.0283
     cycles = {}
-    for cavitation in ("jfo", "penalty"):
-        stage = TriboContactStage(
-            solver=SolverSettings(nodes=args.nodes, cavitation=cavitation), time=time_settings
-        )
+    # the default run (JFO, the kernels "auto" resolves to), the NumPy code of the same run
+    # (the reference the compiled kernels are tested against), and the penalty model
+    runs = {
+        "jfo": SolverSettings(nodes=args.nodes),
+        "jfo-numpy": SolverSettings(nodes=args.nodes, kernels="numpy"),
+        "penalty": SolverSettings(nodes=args.nodes, cavitation="penalty"),
+    }
+    for name, solver in runs.items():
+        stage = TriboContactStage(solver=solver, time=time_settings)
         result = stage.run(cycle, length)  # warm-up (caches, first-call costs)
         walls = []
         for _ in range(args.repeats):
             start = time.perf_counter()
             result = stage.run(cycle, length)
             walls.append(time.perf_counter() - start)
-        cycles[cavitation] = (min(walls), result)
+        cycles[name] = (min(walls), result)
     contact = stage.contact()
     cycle_wall, result = cycles["jfo"]
     sol = result.solution
@@ -95,7 +102,10 @@ def main(argv: list[str] | None = None) -> int:
         "nodes": args.nodes,
         "cavitation": sol.settings.cavitation,
         "min_steps": time_settings.min_steps,
+        "kernels": sol.settings.kernels,
         "cycle_wall_s": cycle_wall,
+        "cycle_numpy_kernels_wall_s": cycles["jfo-numpy"][0],
+        "cycle_kernels_speedup": cycles["jfo-numpy"][0] / cycle_wall,
         "cycle_penalty_wall_s": cycles["penalty"][0],
         "cycle_jfo_over_penalty": cycle_wall / cycles["penalty"][0],
         "cycle_steps": int(sol.time_s.size - 1),

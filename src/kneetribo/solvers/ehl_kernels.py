@@ -9,6 +9,8 @@ floor"). These kernels do the same arithmetic in loops compiled by numba, per it
 - :func:`jfo_residual` — :meth:`LineContactDiscretisation.residual` with JFO cavitation
   (film, Greenwood–Tripp asperity pressure, face fluxes, cell balances, Fischer–Burmeister
   rows, load row) and the fields the Jacobian and the stop use;
+- :func:`jfo_jacobian_parts` — :meth:`LineContactDiscretisation.jfo_jacobian` (the
+  Reynolds bands, the banded-times-kernel block and the complementarity pivots);
 - :func:`schur_reduce`, :func:`schur_complete` — :meth:`_Factorisation._solve_jfo` (the
   Schur-complement solve) before and after LAPACK's ``getrs`` on the Schur complement;
 - :func:`changed_complementarity_rows`, :func:`woodbury_correction` — the Woodbury update
@@ -210,6 +212,124 @@ def jfo_residual(
         total += load_weights[i] * q[i]
     r[2 * n] = total - load
     return r, h, p, pa, dpa, fb_p, fb_b, flux, rate
+
+
+# ----------------------------------------------------------------------------------------
+# Jacobian
+# ----------------------------------------------------------------------------------------
+
+
+@njit(cache=True, boundscheck=False)
+def _node_bands(c, out):  # pragma: no cover - compiled
+    """:func:`kneetribo.physics.reynolds._face_bands` into ``out`` (5, N; offsets -2..2)
+    from the face partials ``c[f, k+1] = dPhi_f/dY_{f+k}``; the boundary rows stay 0."""
+    n = out.shape[1]
+    for i in range(1, n - 1):
+        out[0, i] = -c[i - 1, 0]
+        for o in range(-1, 2):
+            out[o + 2, i] = c[i, o + 1] - c[i - 1, o + 2]
+        out[4, i] = c[i, 3]
+    out[0, 1] = 0.0
+    out[4, n - 2] = 0.0
+
+
+@njit(cache=True, boundscheck=False)
+def jfo_jacobian_parts(
+    p,
+    h,
+    theta,
+    dpa,
+    fb_p,
+    fb_b,
+    kernel,
+    kernel_diagonal,
+    load_weights,
+    spacing,
+    volumes,
+    weight_pos,
+    weight_neg,
+    eps,
+    entrainment,
+    rate_coefficient,
+):  # pragma: no cover - compiled
+    """:meth:`LineContactDiscretisation.jfo_jacobian`'s parts: ``(top, theta_bands,
+    pivot_q, pivot_theta, asperity_slope)``, ``theta_bands`` (5, N) the offsets -2..2.
+
+    ``fb_p``, ``fb_b``: the complementarity slopes with the end rows set (``theta = 1``).
+    """
+    n = h.size
+    faces = n - 1
+    u = entrainment
+    g = np.empty(faces)
+    ch = np.zeros((faces, 4))  # dPhi_f/dH_{f+k}, column k+1
+    ct = np.zeros((faces, 4))  # dPhi_f/dtheta_{f+k}
+    for f in range(faces):
+        h3 = 0.5 * (h[f] ** 3 + h[f + 1] ** 3)
+        dp = (p[f + 1] - p[f]) / spacing[f]
+        g[f] = eps * h3 / spacing[f]
+        ch[f, 1] = 1.5 * eps * h[f] ** 2 * dp
+        ch[f, 2] = 1.5 * eps * h[f + 1] ** 2 * dp
+    if u >= 0.0:
+        ch[0, 1] -= u * theta[0]
+        ct[0, 1] = -u * h[0]
+        for f in range(1, faces):
+            r = weight_pos[f - 1]
+            ch[f, 1] -= (1.0 + r) * u * theta[f]
+            ch[f, 0] += r * u * theta[f]
+            ct[f, 1] = -u * (h[f] + r * (h[f] - h[f - 1]))
+    else:
+        ch[faces - 1, 2] -= u * theta[n - 1]
+        ct[faces - 1, 2] = -u * h[n - 1]
+        for f in range(faces - 1):
+            r = weight_neg[f]
+            ch[f, 2] -= (1.0 + r) * u * theta[f + 1]
+            ch[f, 3] += r * u * theta[f + 1]
+            ct[f, 2] = -u * (h[f + 1] + r * (h[f + 1] - h[f + 2]))
+    bh = np.zeros((5, n))
+    bt = np.zeros((5, n))
+    _node_bands(ch, bh)
+    _node_bands(ct, bt)
+    for i in range(1, n - 1):
+        bh[2, i] -= volumes[i - 1] * rate_coefficient * theta[i]
+        bt[2, i] -= volumes[i - 1] * rate_coefficient * h[i]
+    # the pressure bands dR/dP (boundary rows P = 0) and M = J_H - J_P diag(P_a')
+    bp = np.zeros((3, n))
+    bp[1, 0] = 1.0
+    bp[1, n - 1] = 1.0
+    for i in range(1, n - 1):
+        bp[0, i] = g[i - 1]
+        bp[2, i] = g[i]
+        bp[1, i] = -(g[i] + g[i - 1])
+    m = bh.copy()
+    for o in range(-1, 2):
+        for i in range(max(0, -o), n - max(0, o)):
+            m[o + 2, i] -= bp[o + 1, i] * dpa[i + o]
+    top = np.zeros((n + 1, n + 1))
+    for i in range(n):
+        row_sum = 0.0
+        for o in range(-2, 3):
+            j = i + o
+            if 0 <= j < n:
+                w = m[o + 2, i]
+                row_sum += w
+                if w != 0.0:
+                    for col in range(n):
+                        top[i, col] += w * kernel[j, col]
+        for o in range(-1, 2):
+            j = i + o
+            if 0 <= j < n:
+                top[i, j] += bp[o + 1, i]
+        top[i, n] = row_sum  # dH/dH0 = 1
+    for col in range(n):
+        top[n, col] = load_weights[col]
+    pivot_q = np.empty(n)
+    pivot_theta = np.empty(n)
+    slope = np.empty(n)
+    for i in range(n):
+        slope[i] = fb_p[i] * dpa[i]
+        pivot_q[i] = fb_p[i] - slope[i] * kernel_diagonal[i]
+        pivot_theta[i] = -fb_b[i]
+    return top, bt, pivot_q, pivot_theta, slope
 
 
 # ----------------------------------------------------------------------------------------

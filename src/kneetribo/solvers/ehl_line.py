@@ -1254,6 +1254,8 @@ class LineContactDiscretisation:
         """
         n = self.n
         dpa = fields["dpa"]
+        if self.kernels is not None:
+            return self._compiled_jfo_jacobian(fields, cond)
         b, theta_bands = reynolds.jfo_cell_residual_bands(
             fields["p"],
             fields["h"],
@@ -1278,6 +1280,38 @@ class LineContactDiscretisation:
             theta=theta,
             pivot_q=fb_p - slope * np.diagonal(self.kernel),
             pivot_theta=-fb_b,
+            asperity_slope=slope,
+            kernel=self.kernel,
+        )
+
+    def _compiled_jfo_jacobian(self, fields: dict, cond: _Conditions) -> _JfoJacobian:
+        """:meth:`jfo_jacobian` by :func:`ehl_kernels.jfo_jacobian_parts`."""
+        c = self._kernel_constants
+        fb_p, fb_b = self._complementarity_slopes(fields)
+        top, bands, pivot_q, pivot_theta, slope = self.kernels.jfo_jacobian_parts(
+            fields["p"],
+            fields["h"],
+            np.ascontiguousarray(fields["theta"]),
+            fields["dpa"],
+            fb_p,
+            fb_b,
+            self.kernel,
+            self.kernel_diagonal,
+            self.load_weights,
+            c.spacing,
+            c.volumes,
+            c.weight_pos,
+            c.weight_neg,
+            self.eps,
+            float(cond.entrainment),
+            float(cond.rate_coefficient),
+        )
+        theta = {o: bands[k] for k, o in enumerate(JFO_SCHUR_THETA_OFFSETS) if bands[k].any()}
+        return _JfoJacobian(
+            top=top,
+            theta=theta,
+            pivot_q=pivot_q,
+            pivot_theta=pivot_theta,
             asperity_slope=slope,
             kernel=self.kernel,
         )

@@ -91,7 +91,7 @@ def _factors(schur, lu, row_scale, kernels):
 @pytest.mark.parametrize("grid", ["core", "uniform", "graded"])
 @pytest.mark.parametrize("rough", [False, True])
 @pytest.mark.parametrize("entrainment", [0.7, -0.7, 0.0])
-def test_residual_and_fields_match_numpy(rough, grid, entrainment):
+def test_residual_fields_and_jacobian_match_numpy(rough, grid, entrainment):
     contact = E.LineContact(
         0.1102, 1.669e9, 0.1, 1.95e-6 if rough else 0.0, asperity_set("calibrated-marian2023")
     )
@@ -122,6 +122,11 @@ def test_residual_and_fields_match_numpy(rough, grid, entrainment):
             )
         if rough:  # the asperity table is used, beyond its range too (thick films: 0)
             assert np.any(f_np["pa"] > 0) and np.any(f_np["pa"] == 0)
+        j_np = disc.jfo_jacobian(f_np, cond)
+        j_nb = twin.jfo_jacobian(f_nb, cond)
+        assert j_nb.theta.keys() == j_np.theta.keys()
+        full = j_np.full()
+        np.testing.assert_allclose(j_nb.full(), full, rtol=0, atol=1e-12 * np.max(np.abs(full)))
 
 
 def test_schur_solve_matches_numpy(numpy_run_calls):
