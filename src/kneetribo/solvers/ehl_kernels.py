@@ -12,14 +12,18 @@ floor"). These kernels do the same arithmetic in loops compiled by numba, per it
 - :func:`jfo_jacobian_parts` — :meth:`LineContactDiscretisation.jfo_jacobian` (the
   Reynolds bands, the banded-times-kernel block and the complementarity pivots);
 - :func:`schur_reduce`, :func:`schur_complete` — :meth:`_Factorisation._solve_jfo` (the
-  Schur-complement solve) before and after LAPACK's ``getrs`` on the Schur complement;
+  Schur-complement solve) before and after LAPACK's ``getrs`` on the Schur complement,
+  and :func:`schur_reduce_columns`, :func:`schur_complete_columns` for several
+  right-hand sides (the row updates' columns);
 - :func:`changed_complementarity_rows`, :func:`woodbury_correction` — the Woodbury update
-  of the complementarity rows that changed (:func:`ehl_line._solve_with_fresh_complementarity`;
-  its solves for the update's columns, several right-hand sides at once, stay LAPACK's);
+  of the complementarity rows that changed (:func:`ehl_line._solve_with_fresh_complementarity`);
+- :func:`schur_prepare`, :func:`schur_finish` — :meth:`_Factorisation.factorise_jfo` (the
+  elimination) around LAPACK's ``getrf`` and ``getrs`` of the dense cavitated block;
 - :func:`chord_update` — the damped update, its film and the correction norm.
 
-The factorisations stay in NumPy/LAPACK (:meth:`_Factorisation.factorise_jfo`), whose
-arrays :func:`schur_arrays` hands to the kernels. The NumPy code stays the reference: the
+The LU factorisations and the triangular solves with the Schur complement stay LAPACK's
+(called between the kernels); :func:`schur_arrays` hands the factorisation's arrays to the
+solves. The NumPy code stays the reference: the
 kernels agree with it to rounding (not to the bit: sums run in another order, the
 triangular solves are these loops, not LAPACK's), which ``tests/unit/solvers/
 test_ehl_kernels.py`` checks piece by piece and on whole runs. ``SolverSettings(kernels=
@@ -421,6 +425,118 @@ def schur_complete(kept, y, y_diag, c1, y_c1, fg, y_fg, order):  # pragma: no co
 
 
 @njit(cache=True, boundscheck=False)
+def schur_reduce_columns(
+    rhs,
+    top,
+    pivot,
+    c0_mask,
+    full_mask,
+    c1,
+    g_c1,
+    k_c1,
+    c1_lu,
+    c1_piv,
+    fg,
+    g_over_d_fg,
+    k_fg,
+    band_offsets,
+    bands,
+    row_scale,
+):  # pragma: no cover - compiled
+    """:func:`schur_reduce` for several right-hand sides ``rhs`` (2N+1, m): the scaled
+    Schur right-hand sides (N+1, m, Fortran order, for getrs) and ``y`` (N, m).
+
+    ``top @ q`` runs over the rows of ``q`` that are not zero only: for the update
+    columns' unit right-hand sides (:func:`ehl_line._update_columns`) those are the
+    cavitated block and the column's own node, a fraction of the N+1.
+    """
+    n = top.shape[0] - 1
+    m = rhs.shape[1]
+    y = np.empty((n, m))
+    for i in range(n):
+        for c in range(m):
+            y[i, c] = rhs[n + i, c] / pivot[i]
+    q = np.zeros((n + 1, m))
+    for i in range(n):
+        if c0_mask[i] != 0.0:
+            for c in range(m):
+                q[i, c] = y[i, c]
+    if c1.size:
+        rhs_c1 = k_c1 @ q[:n]
+        for k in range(c1.size):
+            for c in range(m):
+                rhs_c1[k, c] = g_c1[k] * rhs_c1[k, c] + rhs[n + c1[k], c]
+        lu_solve_inplace(c1_lu, c1_piv, rhs_c1)
+        for k in range(c1.size):
+            for c in range(m):
+                y[c1[k], c] = rhs_c1[k, c]
+                q[c1[k], c] = rhs_c1[k, c]
+    if fg.size:
+        add = k_fg @ q[:n]
+        for k in range(fg.size):
+            for c in range(m):
+                y[fg[k], c] += g_over_d_fg[k] * add[k, c]
+    nonzero = np.empty(n + 1, dtype=np.intp)
+    count = 0
+    for i in range(n + 1):
+        for c in range(m):
+            if q[i, c] != 0.0:
+                nonzero[count] = i
+                count += 1
+                break
+    top_nz = np.empty((n + 1, count))
+    q_nz = np.empty((count, m))
+    for k in range(count):
+        for c in range(m):
+            q_nz[k, c] = q[nonzero[k], c]
+    for i in range(n + 1):
+        for k in range(count):
+            top_nz[i, k] = top[i, nonzero[k]]
+    product = top_nz @ q_nz
+    reduced = np.empty((m, n + 1)).T  # Fortran order
+    for c in range(m):
+        for i in range(n):
+            reduced[i, c] = rhs[i, c] - product[i, c]
+        reduced[n, c] = rhs[2 * n, c] - product[n, c]
+    for b in range(band_offsets.size):
+        o = band_offsets[b]
+        for i in range(max(0, -o), n - max(0, o)):
+            if full_mask[i + o] != 0.0:
+                for c in range(m):
+                    reduced[i, c] -= bands[b, i] * y[i + o, c]
+    for c in range(m):
+        for i in range(n + 1):
+            reduced[i, c] *= row_scale[i]
+    return reduced, y
+
+
+@njit(cache=True, boundscheck=False)
+def schur_complete_columns(kept, y, y_diag, c1, y_c1, fg, y_fg, order):  # pragma: no cover
+    """:func:`schur_complete` for several right-hand sides: the solutions (2N+1, m)."""
+    n, m = y.shape
+    k = np.ascontiguousarray(kept)
+    for i in range(n):
+        for c in range(m):
+            y[i, c] -= y_diag[i] * k[i, c]
+    if c1.size:
+        sub = y_c1 @ k
+        for j in range(c1.size):
+            for c in range(m):
+                y[c1[j], c] -= sub[j, c]
+    if fg.size:
+        sub = y_fg @ k
+        for j in range(fg.size):
+            for c in range(m):
+                y[fg[j], c] -= sub[j, c]
+    x = np.empty((2 * n + 1, m))
+    for j in range(2 * n + 1):
+        s = order[j]
+        for c in range(m):
+            x[j, c] = k[s, c] if s <= n else y[s - n - 1, c]
+    return x
+
+
+@njit(cache=True, boundscheck=False)
 def changed_complementarity_rows(
     fb_p, fb_b, dpa, kernel_diagonal, a_ref, d_ref, change_threshold
 ):  # pragma: no cover - compiled
@@ -523,6 +639,153 @@ def schur_arrays(schur: dict, row_scale: np.ndarray) -> tuple[tuple, tuple]:
         schur["order"].astype(np.intp),
     )
     return reduce_args, complete_args
+
+
+# ----------------------------------------------------------------------------------------
+# The Schur factorisation (around LAPACK's getrf and getrs) and its solve for several
+# right-hand sides
+# ----------------------------------------------------------------------------------------
+
+
+@njit(cache=True, boundscheck=False)
+def schur_prepare(
+    top, theta_bands, a, d, g, kernel, kernel_row_max, pivot_threshold, drop_fraction
+):  # pragma: no cover - compiled
+    """The first part of :meth:`_Factorisation.factorise_jfo`, up to the dense cavitated
+    block's LU.
+
+    ``theta_bands`` (5, N): the Reynolds rows' theta block, offsets -2..2 (zero bands
+    allowed); ``drop_fraction``: :data:`ehl_line.JFO_COUPLING_DROP_FRACTION` (0: exact).
+    Returns ``(cav, g, c1, fg, y_diag, w_q, schur, block, rows)``: ``g`` with the dropped
+    couplings 0, ``schur`` the Schur complement without the ``c1`` and ``fg`` products,
+    ``block`` the ``c1`` block (Fortran order, for getrf) and ``rows`` its right-hand sides
+    (Fortran order, for getrs).
+    """
+    n = a.size
+    cav = np.empty(n, dtype=np.bool_)
+    g_used = g.copy()
+    n_c1 = 0
+    n_fg = 0
+    for i in range(n):
+        cav[i] = abs(d[i]) < pivot_threshold * abs(a[i])
+        pivot = a[i] if cav[i] else d[i]
+        if drop_fraction > 0.0 and abs(g[i]) * kernel_row_max[i] < drop_fraction * abs(pivot):
+            g_used[i] = 0.0
+        if g_used[i] != 0.0:
+            if cav[i]:
+                n_c1 += 1
+            else:
+                n_fg += 1
+    c1 = np.empty(n_c1, dtype=np.intp)
+    fg = np.empty(n_fg, dtype=np.intp)
+    k1 = 0
+    kf = 0
+    y_diag = np.empty(n)
+    w_q = np.empty(n)
+    w_theta = np.empty(n)
+    for i in range(n):
+        if cav[i]:
+            y_diag[i] = d[i] / a[i]
+            w_q[i] = -(d[i] / a[i])
+            w_theta[i] = 1.0
+        else:
+            y_diag[i] = a[i] / d[i]
+            w_q[i] = 1.0
+            w_theta[i] = -(a[i] / d[i])
+        if g_used[i] != 0.0:
+            if cav[i]:
+                c1[k1] = i
+                k1 += 1
+                y_diag[i] = 0.0
+                w_q[i] = 0.0
+            else:
+                fg[kf] = i
+                kf += 1
+    schur = np.empty((n + 1, n + 1))
+    for i in range(n + 1):
+        for j in range(n):
+            schur[i, j] = top[i, j] * w_q[j]
+        schur[i, n] = top[i, n]
+    for b in range(5):
+        o = b - 2
+        for i in range(max(0, -o), n - max(0, o)):
+            schur[i, i + o] += theta_bands[b, i] * w_theta[i + o]
+    block = np.empty((n_c1, n_c1), dtype=np.float64).T  # Fortran order
+    rows = np.empty((n + 1, n_c1), dtype=np.float64).T
+    for k in range(n_c1):
+        i = c1[k]
+        gi = -g_used[i]
+        for m in range(n_c1):
+            block[k, m] = gi * kernel[i, c1[m]]
+        block[k, k] = a[i]
+        for j in range(n):
+            rows[k, j] = gi * (kernel[i, j] * w_q[j])
+        rows[k, n] = gi
+        rows[k, i] = d[i]
+    return cav, g_used, c1, fg, y_diag, w_q, schur, block, rows
+
+
+@njit(cache=True, boundscheck=False)
+def schur_finish(
+    schur, top, theta_bands, kernel, c1, y_c1, fg, w_q, g, d
+):  # pragma: no cover - compiled
+    """The second part of :meth:`_Factorisation.factorise_jfo`: the ``c1`` and ``fg``
+    products, the rows' scaling and the scaled complement in Fortran order (for getrf).
+
+    Returns ``(scaled, row_scale, y_fg, k_c1, k_fg)``.
+    """
+    n = w_q.size
+    n_c1 = c1.size
+    if n_c1:
+        top_c1 = np.empty((n + 1, n_c1))
+        for i in range(n + 1):
+            for k in range(n_c1):
+                top_c1[i, k] = top[i, c1[k]]
+        schur -= top_c1 @ np.ascontiguousarray(y_c1)
+    k_c1 = np.empty((n_c1, n))
+    for k in range(n_c1):
+        k_c1[k] = kernel[c1[k]]
+    n_fg = fg.size
+    k_fg = np.empty((n_fg, n))
+    y_fg = np.empty((n_fg, n + 1))
+    for k in range(n_fg):
+        k_fg[k] = kernel[fg[k]]
+    if n_fg:
+        for k in range(n_fg):
+            for j in range(n):
+                y_fg[k, j] = k_fg[k, j] * w_q[j]
+            y_fg[k, fg[k]] = 0.0
+            y_fg[k, n] = 1.0
+        if n_c1:
+            k_fg_c1 = np.empty((n_fg, n_c1))
+            for k in range(n_fg):
+                for m in range(n_c1):
+                    k_fg_c1[k, m] = k_fg[k, c1[m]]
+            y_fg -= k_fg_c1 @ np.ascontiguousarray(y_c1)
+        for k in range(n_fg):
+            factor = -(g[fg[k]] / d[fg[k]])
+            for j in range(n + 1):
+                y_fg[k, j] *= factor
+        for b in range(5):
+            o = b - 2
+            for k in range(n_fg):
+                r = fg[k] - o
+                if 0 <= r < n:
+                    band = theta_bands[b, r]
+                    if band != 0.0:
+                        for j in range(n + 1):
+                            schur[r, j] -= band * y_fg[k, j]
+    row_scale = np.empty(n + 1)
+    scaled = np.empty((n + 1, n + 1)).T  # Fortran order
+    for i in range(n + 1):
+        largest = 0.0
+        for j in range(n + 1):
+            largest = max(largest, abs(schur[i, j]))
+        row_scale[i] = 1.0 / largest
+    for j in range(n + 1):
+        for i in range(n + 1):
+            scaled[i, j] = schur[i, j] * row_scale[i]
+    return scaled, row_scale, y_fg, k_c1, k_fg
 
 
 # ----------------------------------------------------------------------------------------

@@ -687,6 +687,64 @@ def _log_f52_grid() -> tuple[np.ndarray, np.ndarray]:
     return lam[::-1].copy(), np.log(greenwood_tripp.f52(lam))[::-1].copy()
 
 
+def _schur_state(
+    parts: _JfoJacobian,
+    cav: np.ndarray,
+    g: np.ndarray,
+    pivot: np.ndarray,
+    y_diag: np.ndarray,
+    c1: np.ndarray,
+    fg: np.ndarray,
+    k_c1,
+    k_fg,
+    c1_lu,
+    y_c1,
+    y_fg,
+) -> dict:
+    """:meth:`_Factorisation.factorise_jfo`'s elimination as its solve uses it (the
+    ``schur`` dict): ``g`` the factored asperity slopes, ``pivot`` D's diagonal."""
+    n = cav.size
+    d = parts.pivot_theta
+    dense = g != 0.0
+    idx = np.arange(n)
+    kept_of = np.where(cav, n + idx, idx)  # the kept unknown of node i ...
+    elim_of = np.where(cav, idx, n + idx)  # ... and the eliminated one
+    # the solve stacks (kept (N+1) | eliminated (N)) and permutes it into the unknowns'
+    # order with one take: order[j] is the stacked row of unknown j
+    order = np.empty(2 * n + 1, dtype=np.intp)
+    order[kept_of] = idx
+    order[elim_of] = n + 1 + idx
+    order[-1] = n
+    # everything the solve uses that depends on the factors only, made here once (the
+    # chord iteration solves several times per factorisation): the column vectors
+    # ([:, None]) and the theta bands' slices
+    return {
+        "parts": parts,
+        "cav": cav,
+        "c1": c1,
+        "fg": fg,
+        "pivot_col": pivot[:, None],
+        "c0_mask_col": (cav & ~dense).astype(float)[:, None],
+        "full_mask_col": (~cav).astype(float)[:, None],
+        "y_diag_col": y_diag[:, None],
+        "g_c1_col": g[c1, None],
+        "g_over_d_fg_col": (g[fg] / d[fg])[:, None],
+        "k_c1": k_c1,
+        "k_fg": k_fg,
+        "c1_lu": c1_lu,
+        "y_c1": y_c1,
+        "y_fg": y_fg,
+        # the Reynolds rows and the load row of the right-hand side
+        "top_rows": np.append(idx, 2 * n),
+        # the reduced right-hand side's theta bands: rows lo:hi, t's rows lo+o:hi+o
+        "bands": [
+            (max(0, -o), n - max(0, o), band[max(0, -o) : n - max(0, o), None], o)
+            for o, band in parts.theta.items()
+        ],
+        "order": order,
+    }
+
+
 class _Factorisation:
     """Row-equilibrated LU factors of a Jacobian, reused while the chord iteration contracts.
 
@@ -714,6 +772,10 @@ class _Factorisation:
         # handling (~30 us a call here), on the scaled matrix made in Fortran order so that
         # getrf factors it in place instead of copying it: the same factors to the bit
         scaled = np.multiply(jac, self.row_scale[:, None], order="F")
+        self._getrf_scaled(scaled)
+
+    def _getrf_scaled(self, scaled: np.ndarray) -> None:
+        """The LU of the row-scaled matrix (Fortran order, factored in place)."""
         lu, piv, info = _getrf(scaled, overwrite_a=True)
         if info < 0:
             raise ValueError(f"illegal value in {-info}th argument of internal getrf")
@@ -781,6 +843,9 @@ class _Factorisation:
         (:data:`JFO_COUPLING_DROP_FRACTION`; 0: ``parts`` exactly). The factored parts are
         ``self.schur["parts"]`` (the chord row updates replace rows of that matrix).
         """
+        if self.kernels is not None:
+            self._factorise_jfo_compiled(parts, exact)
+            return
         top, kernel = parts.top, parts.kernel
         n = top.shape[0] - 1
         a, d, g = parts.pivot_q, parts.pivot_theta, parts.asperity_slope
@@ -845,44 +910,61 @@ class _Factorisation:
                 inside = (fg - o >= 0) & (fg - o < n)
                 r = fg[inside] - o
                 schur[r] -= band[r, None] * y_fg[inside]
-        idx = np.arange(n)
-        kept_of = np.where(cav, n + idx, idx)  # the kept unknown of node i ...
-        elim_of = np.where(cav, idx, n + idx)  # ... and the eliminated one
-        # the solve stacks (kept (N+1) | eliminated (N)) and permutes it into the unknowns'
-        # order with one take: order[j] is the stacked row of unknown j
-        order = np.empty(2 * n + 1, dtype=np.intp)
-        order[kept_of] = idx
-        order[elim_of] = n + 1 + idx
-        order[-1] = n
-        # everything the solve uses that depends on the factors only, made here once (the
-        # chord iteration solves several times per factorisation): the column vectors
-        # ([:, None]) and the theta bands' slices
-        self.schur = {
-            "parts": parts,
-            "cav": cav,
-            "c1": c1,
-            "fg": fg,
-            "pivot_col": pivot[:, None],
-            "c0_mask_col": (cav & ~dense).astype(float)[:, None],
-            "full_mask_col": (~cav).astype(float)[:, None],
-            "y_diag_col": y_diag[:, None],
-            "g_c1_col": g[c1, None],
-            "g_over_d_fg_col": (g[fg] / d[fg])[:, None],
-            "k_c1": k_c1,
-            "k_fg": k_fg,
-            "c1_lu": c1_lu,
-            "y_c1": y_c1,
-            "y_fg": y_fg,
-            # the Reynolds rows and the load row of the right-hand side
-            "top_rows": np.append(idx, 2 * n),
-            # the reduced right-hand side's theta bands: rows lo:hi, t's rows lo+o:hi+o
-            "bands": [
-                (max(0, -o), n - max(0, o), band[max(0, -o) : n - max(0, o), None], o)
-                for o, band in parts.theta.items()
-            ],
-            "order": order,
-        }
+        self.schur = _schur_state(
+            parts, cav, g, pivot, y_diag, c1, fg, k_c1, k_fg, c1_lu, y_c1, y_fg
+        )
         self._factorise(schur)
+
+    def _factorise_jfo_compiled(self, parts: _JfoJacobian, exact: bool) -> None:
+        """:meth:`factorise_jfo` by :func:`ehl_kernels.schur_prepare` and
+        :func:`ehl_kernels.schur_finish` around LAPACK's getrf and getrs: the same
+        elimination, the same ``schur`` state."""
+        top, kernel = parts.top, parts.kernel
+        n = top.shape[0] - 1
+        bands = np.zeros((len(JFO_SCHUR_THETA_OFFSETS), n))
+        for k, o in enumerate(JFO_SCHUR_THETA_OFFSETS):
+            if o in parts.theta:
+                bands[k] = parts.theta[o]
+        cav, g, c1, fg, y_diag, w_q, schur, block, rows = self.kernels.schur_prepare(
+            top,
+            bands,
+            parts.pivot_q,
+            parts.pivot_theta,
+            parts.asperity_slope,
+            kernel,
+            self._kernel_row_max(kernel),
+            JFO_SCHUR_PIVOT_THRESHOLD,
+            0.0 if exact else JFO_COUPLING_DROP_FRACTION,
+        )
+        if not np.array_equal(g, parts.asperity_slope):  # what is factored
+            parts = dataclasses.replace(parts, asperity_slope=g)
+        c1_lu = None
+        y_c1 = np.empty((0, n + 1), order="F")
+        if c1.size:
+            c1_lu = _getrf(block, overwrite_a=True)[:2]
+            if np.any(np.diag(c1_lu[0]) == 0.0):
+                raise np.linalg.LinAlgError("singular cavitated block of the JFO Jacobian")
+            y_c1 = _getrs(*c1_lu, rows, overwrite_b=True)[0]
+        scaled, row_scale, y_fg, k_c1, k_fg = self.kernels.schur_finish(
+            schur, top, bands, kernel, c1, y_c1, fg, w_q, g, parts.pivot_theta
+        )
+        pivot = np.where(cav, parts.pivot_q, parts.pivot_theta)
+        self.schur = _schur_state(
+            parts,
+            cav,
+            g,
+            pivot,
+            y_diag,
+            c1,
+            fg,
+            k_c1 if c1.size else None,
+            k_fg if fg.size else None,
+            c1_lu,
+            y_c1 if c1.size else None,
+            y_fg if fg.size else None,
+        )
+        self.row_scale = row_scale
+        self._getrf_scaled(scaled)
 
     def _solve_jfo(self, rhs: np.ndarray) -> np.ndarray:
         """The solve with :meth:`factorise_jfo`'s factors: ``y = D^-1 r_c``, the Schur
@@ -893,15 +975,22 @@ class _Factorisation:
         only is precomputed by :meth:`factorise_jfo`.
         """
         s = self.schur
-        if self.kernels is not None and rhs.ndim == 1:  # several: the NumPy code below
+        if self.kernels is not None:
             compiled = s.get("compiled")
             if compiled is None:
                 compiled = s["compiled"] = self.kernels.schur_arrays(s, self.row_scale)
-            reduced, y = self.kernels.schur_reduce(rhs, *compiled[0])
+            if rhs.ndim == 1:
+                reduced, y = self.kernels.schur_reduce(rhs, *compiled[0])
+            else:
+                reduced, y = self.kernels.schur_reduce_columns(
+                    np.ascontiguousarray(rhs, dtype=float), *compiled[0]
+                )
             kept, info = _getrs(*self.lu, reduced, overwrite_b=True)
             if info != 0:
                 raise ValueError(f"illegal value in {-info}th argument of internal getrs")
-            return self.kernels.schur_complete(kept, y, *compiled[1])
+            if rhs.ndim == 1:
+                return self.kernels.schur_complete(kept, y, *compiled[1])
+            return self.kernels.schur_complete_columns(kept, y, *compiled[1])
         top = s["parts"].top
         n = top.shape[0] - 1
         vector = rhs.ndim == 1
@@ -2451,7 +2540,7 @@ def _solve_with_fresh_complementarity(
     # the slopes once, for the pivots and the rows
     fb_p, fb_b = disc._complementarity_slopes(fields)
     dpa = fields["dpa"]
-    if disc.kernels is not None:  # the same, compiled (the columns' solves LAPACK's)
+    if disc.kernels is not None:  # the same, compiled
         changed = disc.kernels.changed_complementarity_rows(
             fb_p, fb_b, dpa, disc.kernel_diagonal, a_ref, d_ref, JFO_ROW_UPDATE_CHANGE
         )
@@ -2517,7 +2606,7 @@ def _update_columns(
 
     ``w = J^-1 E``: a node's column depends on the factors only, so it is kept with them
     (the changed nodes of one factorisation's iterations are mostly the same ones) in a
-    (2N+1) × N array; the missing ones are solved together (LAPACK's blocked solve).
+    (2N+1) × N array; the missing ones are solved together (one LAPACK getrs for all).
     """
     n, schur = disc.n, factors.schur
     if "update_columns" not in schur:

@@ -72,6 +72,24 @@ def numpy_run_calls(gait_args):
     return stepper, calls[::4]
 
 
+@pytest.fixture(scope="module")
+def factorised_parts(gait_args):
+    """Every 8th Jacobian a NumPy run factored (its parts, and ``exact``)."""
+    seen = []
+    original = E._Factorisation.factorise_jfo
+
+    def spy(self, parts, exact=False):
+        seen.append((parts, exact))
+        return original(self, parts, exact)
+
+    E._Factorisation.factorise_jfo = spy
+    try:
+        _run(gait_args, "numpy")
+    finally:
+        E._Factorisation.factorise_jfo = original
+    return seen[::8]
+
+
 def _compiled_twin(disc):
     """A discretisation equal to ``disc`` but for its kernels (the compiled ones)."""
     twin = E.LineContactDiscretisation(
@@ -136,6 +154,30 @@ def test_schur_solve_matches_numpy(numpy_run_calls):
         x_np = _factors(schur, lu, row_scale, None).solve(r)
         x_nb = _factors(schur, lu, row_scale, ehl_kernels).solve(r)
         np.testing.assert_allclose(x_nb, x_np, rtol=0, atol=1e-11 * np.max(np.abs(x_np)))
+
+
+def test_schur_factorisation_matches_numpy(factorised_parts):
+    rng = np.random.default_rng(7)
+    assert any(exact for _, exact in factorised_parts)  # the steady start's full Newton
+    dense_blocks = 0
+    for parts, exact in factorised_parts:
+        numpy_factors, compiled = E._Factorisation(), E._Factorisation(ehl_kernels)
+        numpy_factors.factorise_jfo(parts, exact)
+        compiled.factorise_jfo(parts, exact)
+        a, b = numpy_factors.schur, compiled.schur
+        assert a.keys() == b.keys()
+        for name in ("cav", "c1", "fg", "order"):
+            np.testing.assert_array_equal(b[name], a[name], err_msg=name)
+        np.testing.assert_array_equal(b["parts"].asperity_slope, a["parts"].asperity_slope)
+        dense_blocks += a["c1"].size > 0
+        np.testing.assert_allclose(compiled.row_scale, numpy_factors.row_scale, rtol=1e-13)
+        lu_a, lu_b = numpy_factors.lu[0], compiled.lu[0]
+        np.testing.assert_array_equal(compiled.lu[1], numpy_factors.lu[1])
+        np.testing.assert_allclose(lu_b, lu_a, rtol=0, atol=1e-12 * np.max(np.abs(lu_a)))
+        rhs = rng.standard_normal((parts.top.shape[0] * 2 - 1, 3))  # several: LAPACK's
+        x = numpy_factors.solve(rhs)
+        np.testing.assert_allclose(compiled.solve(rhs), x, rtol=0, atol=1e-10 * np.abs(x).max())
+    assert dense_blocks > 0
 
 
 def test_woodbury_row_update_matches_numpy(numpy_run_calls):
