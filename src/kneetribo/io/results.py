@@ -121,8 +121,25 @@ def read_netcdf_attributes(path: str | Path) -> dict:
 
 
 def write_netcdf_atomic(dataset, path: str | Path) -> Path:
-    """Write ``dataset`` to NetCDF at ``path`` atomically (see :mod:`kneetribo.io.atomic`)."""
-    return atomic_write(path, lambda tmp: dataset.to_netcdf(tmp, engine="netcdf4"))
+    """Write ``dataset`` to NetCDF at ``path`` atomically (see :mod:`kneetribo.io.atomic`).
+
+    The file is written under Dask's synchronous scheduler: inside a Dask worker xarray
+    would otherwise take a *distributed* lock for the HDF5 write (one round trip to the
+    scheduler per file: a study's task file took 165 ms to write in a worker, 35 ms
+    outside). The file is this process's own temporary file, so the process-local lock
+    xarray then uses is enough.
+    """
+    return atomic_write(path, lambda tmp: _to_netcdf_locally(dataset, tmp))
+
+
+def _to_netcdf_locally(dataset, path) -> None:
+    try:
+        import dask
+    except ImportError:  # no Dask, no distributed lock
+        dataset.to_netcdf(path, engine="netcdf4")
+        return
+    with dask.config.set(scheduler="synchronous"):
+        dataset.to_netcdf(path, engine="netcdf4")
 
 
 def finite_or_none(value) -> float | None:
