@@ -1277,13 +1277,7 @@ class LineContactDiscretisation:
             np.ascontiguousarray(unknowns, dtype=float),
             self.kernel,
             self.rigid_gap,
-            c.spacing,
-            c.volumes,
-            c.weight_pos,
-            c.weight_neg,
-            self.eps,
-            float(cond.entrainment),
-            float(cond.rate_coefficient),
+            *self._kernel_flow_arguments(cond),
             history,
             self.load_weights,
             float(cond.load),
@@ -1373,9 +1367,22 @@ class LineContactDiscretisation:
             kernel=self.kernel,
         )
 
+    def _kernel_flow_arguments(self, cond: _Conditions) -> tuple:
+        """The grid and flow arguments the residual and Jacobian kernels share: spacings,
+        cell widths, upwind weights, ``eps``, ``U`` and the rate coefficient ``a0``."""
+        c = self._kernel_constants
+        return (
+            c.spacing,
+            c.volumes,
+            c.weight_pos,
+            c.weight_neg,
+            self.eps,
+            float(cond.entrainment),
+            float(cond.rate_coefficient),
+        )
+
     def _compiled_jfo_jacobian(self, fields: dict, cond: _Conditions) -> _JfoJacobian:
         """:meth:`jfo_jacobian` by :func:`ehl_kernels.jfo_jacobian_parts`."""
-        c = self._kernel_constants
         fb_p, fb_b = self._complementarity_slopes(fields)
         top, bands, pivot_q, pivot_theta, slope = self.kernels.jfo_jacobian_parts(
             fields["p"],
@@ -1387,13 +1394,7 @@ class LineContactDiscretisation:
             self.kernel,
             self.kernel_diagonal,
             self.load_weights,
-            c.spacing,
-            c.volumes,
-            c.weight_pos,
-            c.weight_neg,
-            self.eps,
-            float(cond.entrainment),
-            float(cond.rate_coefficient),
+            *self._kernel_flow_arguments(cond),
         )
         theta = {o: bands[k] for k, o in enumerate(JFO_SCHUR_THETA_OFFSETS) if bands[k].any()}
         return _JfoJacobian(

@@ -20,6 +20,32 @@ KNEE = SimpleNamespace(
 )
 
 
+#: Contact length of the built-in gait example [m] (its loads per unit length).
+GAIT_LENGTH_M = 0.0283
+
+
+@pytest.fixture(scope="module")
+def gait_args():
+    """The built-in gait example (101 samples) as ``TransientStepper``'s first arguments:
+    the rough knee contact, times, loads per length and the two velocities."""
+    from kneetribo.examples import gait_like_cycle
+
+    cycle = gait_like_cycle(samples=101)
+    return (
+        LineContact(
+            KNEE.radius_m,
+            KNEE.reduced_modulus_Pa,
+            KNEE.viscosity_Pa_s,
+            KNEE.roughness_rms_m,
+            asperity_set("calibrated-marian2023"),
+        ),
+        cycle.time_s,
+        cycle.load_N / GAIT_LENGTH_M,
+        cycle.entrainment_velocity_m_per_s,
+        cycle.sliding_velocity_m_per_s,
+    )
+
+
 @pytest.fixture(scope="session")
 def knee():
     return KNEE

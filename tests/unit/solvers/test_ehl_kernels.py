@@ -17,27 +17,12 @@ import pytest
 
 pytest.importorskip("numba")
 
-from kneetribo.examples import gait_like_cycle  # noqa: E402
 from kneetribo.parameters import asperity_set  # noqa: E402
 from kneetribo.solvers import ehl_kernels  # noqa: E402
 from kneetribo.solvers import ehl_line as E  # noqa: E402
 from kneetribo.solvers.ehl_stepper import RunStatus, TransientStepper  # noqa: E402
 
-LENGTH = 0.0283
 LIMITS = (E.FILM_THINNING_LIMIT, E.CORRECTION_NORM_FLOOR)
-
-
-@pytest.fixture(scope="module")
-def gait_args():
-    cycle = gait_like_cycle(samples=101)
-    contact = E.LineContact(0.1102, 1.669e9, 0.1, 1.95e-6, asperity_set("calibrated-marian2023"))
-    return (
-        contact,
-        cycle.time_s,
-        cycle.load_N / LENGTH,
-        cycle.entrainment_velocity_m_per_s,
-        cycle.sliding_velocity_m_per_s,
-    )
 
 
 def _run(gait_args, kernels: str, nodes: int = 101):

@@ -5,25 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kneetribo.examples import gait_like_cycle
-from kneetribo.parameters import asperity_set
-from kneetribo.solvers.ehl_line import LineContact, SolverSettings, TimeSettings
+from kneetribo.solvers.ehl_line import SolverSettings, TimeSettings
 from kneetribo.solvers.ehl_stepper import RunStatus, StepperCheckpoint, TransientStepper
-
-LENGTH = 0.0283
-
-
-@pytest.fixture(scope="module")
-def gait_args():
-    cycle = gait_like_cycle(samples=101)
-    contact = LineContact(0.1102, 1.669e9, 0.1, 1.95e-6, asperity_set("calibrated-marian2023"))
-    return (
-        contact,
-        cycle.time_s,
-        cycle.load_N / LENGTH,
-        cycle.entrainment_velocity_m_per_s,
-        cycle.sliding_velocity_m_per_s,
-    )
 
 
 def _stepper(gait_args, **time_settings):
