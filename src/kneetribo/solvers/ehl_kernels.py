@@ -1,10 +1,11 @@
-"""Compiled kernels of the JFO chord iteration (numba), the per-iteration work of
-:func:`kneetribo.solvers.ehl_line._newton_chord`.
+"""Compiled kernels of the JFO Newton and chord iterations (numba): the work of
+:func:`kneetribo.solvers.ehl_line._newton_chord` and of the steady damped Newton between
+the LAPACK calls.
 
 The NumPy code of :mod:`kneetribo.solvers.ehl_line` spends most of a transient run in
 interpreter overhead: some 200 array operations per Newton iteration on arrays of 201-403
 entries, each costing more to dispatch than to compute (docs/solver.md, "How far from the
-floor"). These kernels do the same arithmetic in loops compiled by numba, per iteration:
+floor"). These kernels do the same arithmetic in loops compiled by numba:
 
 - :func:`jfo_residual` — :meth:`LineContactDiscretisation.residual` with JFO cavitation
   (film, Greenwood–Tripp asperity pressure, face fluxes, cell balances, Fischer–Burmeister
@@ -23,15 +24,14 @@ floor"). These kernels do the same arithmetic in loops compiled by numba, per it
 
 The LU factorisations and the triangular solves with the Schur complement stay LAPACK's
 (called between the kernels); :func:`schur_arrays` hands the factorisation's arrays to the
-solves. The NumPy code stays the reference: the
-kernels agree with it to rounding (not to the bit: sums run in another order, the
-triangular solves are these loops, not LAPACK's), which ``tests/unit/solvers/
-test_ehl_kernels.py`` checks piece by piece and on whole runs. ``SolverSettings(kernels=
-"numpy")`` runs without them.
+solves. The NumPy code stays the reference: the kernels agree with it to rounding (not to
+the bit: some sums run in another order, the dense cavitated block's small solves are
+:func:`lu_solve_inplace`'s loops), which ``tests/unit/solvers/test_ehl_kernels.py`` checks
+piece by piece and on whole runs. ``SolverSettings(kernels="numpy")`` runs without them.
 
 Compiled on first use and cached on disk (``cache=True``: ``__pycache__`` next to this
 file, or numba's user-wide cache where that is read-only), so a process pays the
-compilation once per installation and machine, then ~0.1 s to load.
+compilation once per installation and machine (~15 s), then ~1 s to load.
 
 This module imports numba; :mod:`kneetribo.solvers.ehl_line` imports it only when a run
 uses the kernels.

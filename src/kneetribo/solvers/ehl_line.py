@@ -220,9 +220,10 @@ class SolverSettings:
         :func:`kneetribo.physics.layer_elasticity.bonded_layer_nonuniform_influence_matrix`
         for the layer) and finite volumes on the non-uniform cells.
     kernels : str
-        How the per-iteration work of the JFO chord iteration runs: ``"numba"``, the
-        compiled loops of :mod:`kneetribo.solvers.ehl_kernels` (residual, Schur solve,
-        Woodbury row update, damped update; needs numba, ``pip install "kneetribo[fast]"``);
+        How the work of the JFO Newton and chord iterations runs: ``"numba"``, the
+        compiled loops of :mod:`kneetribo.solvers.ehl_kernels` (residual, Jacobian parts,
+        Schur elimination and solves around LAPACK's getrf/getrs, Woodbury row update,
+        damped update; needs numba, ``pip install "kneetribo[fast]"``);
         ``"numpy"``, the array code of this module (the reference the kernels are tested
         against: the same results to rounding); ``"auto"`` (default): ``"numba"`` where
         numba is installed. Runs resolve it (:func:`resolve_kernels`) and report the kind
@@ -643,8 +644,9 @@ def kernel_module(kind: str):
 
 @dataclass(frozen=True)
 class _KernelConstants:
-    """What :func:`ehl_kernels.jfo_residual` takes from a discretisation besides its state:
-    the grid as arrays (the uniform grid's scalar spacing too) and the asperity table."""
+    """What the residual and Jacobian kernels (:mod:`ehl_kernels`) take from a
+    discretisation besides its state: the grid as arrays (the uniform grid's scalar spacing
+    too) and the asperity table."""
 
     spacing: np.ndarray  # N-1 node spacings
     volumes: np.ndarray  # N-2 interior cell widths
