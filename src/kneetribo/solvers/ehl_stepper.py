@@ -28,6 +28,7 @@ or the initial steady solve fails — the run starts from the automatic separati
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
 import json
@@ -40,10 +41,18 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from kneetribo.physics.greenwood_tripp import AsperityParameters
 from kneetribo.solvers import ehl_line as _ehl
 
+#: BLAS threads while :meth:`TransientStepper.run` steps (limited at run time through
+#: threadpoolctl, restored after): the solver's LU and dense products are (N+1)² with N ~ 200,
+#: where a second OpenBLAS thread mostly waits. The gait example took 0.62 s with OpenBLAS's
+#: 2 threads on an idle 2-core machine but 1.7–2.1 s with the other core busy, 0.57–0.69 s
+#: limited to one (session 10). The CLI and the study's workers set OPENBLAS_NUM_THREADS=1
+#: before NumPy loads; this covers a run through the Python API. None: the threads as they are.
+RUN_BLAS_THREADS: int | None = 1
 #: Initial step of an adaptive run, as a fraction of the largest step ``duration/min_steps``.
 INITIAL_STEP_FRACTION = 0.1
 #: Factor on the step after a failed Newton iteration (then retried).
@@ -506,7 +515,20 @@ class TransientStepper:
         ``stop_wall_time_s`` stops once this call has taken that long; ``max_steps`` after
         that many accepted steps in this call. ``TimeSettings.max_attempts`` bounds the
         attempts of the whole run. A stopped run continues with another :meth:`run`.
+        BLAS runs on :data:`RUN_BLAS_THREADS` threads meanwhile.
         """
+        blas = (
+            threadpool_limits(limits=RUN_BLAS_THREADS, user_api="blas")
+            if RUN_BLAS_THREADS is not None
+            else contextlib.nullcontext()
+        )
+        with blas:
+            self._run_steps(stop_time, stop_wall_time_s, max_steps)
+        return self.history.status
+
+    def _run_steps(
+        self, stop_time: float | None, stop_wall_time_s: float | None, max_steps: int | None
+    ) -> None:
         start = _time.perf_counter()
         hist = self.history
         taken = 0
@@ -530,7 +552,6 @@ class TransientStepper:
                     taken += 1
         finally:
             hist.wall_time_s += _time.perf_counter() - start
-        return hist.status
 
     # -- results ----------------------------------------------------------------------------
     def solution(self) -> _ehl.TransientSolution:

@@ -95,3 +95,27 @@ def test_a_stall_is_a_status_not_an_exception(gait_args):
     sol = stepper.solution()
     assert sol.status == "stalled" and "max Reynolds residual" in sol.message
     assert len(sol.time_s) == 1
+
+
+def test_a_run_steps_on_one_blas_thread_and_restores_them(gait_args):
+    # the Python API's run is limited like the CLI's (OPENBLAS_NUM_THREADS=1): a second
+    # OpenBLAS thread cost 3x per gait cycle with the other core busy
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    def blas_threads():
+        return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+
+    inside = []
+    stepper = TransientStepper(
+        *gait_args,
+        settings=SolverSettings(nodes=101),
+        time_settings=TimeSettings(min_steps=100),
+        progress=lambda fraction: inside.append(blas_threads()),
+    )
+    with threadpool_limits(limits=2, user_api="blas"):
+        if blas_threads() != {2}:
+            pytest.skip("this OpenBLAS cannot run 2 threads here")
+        assert stepper.run(max_steps=5) == RunStatus.STOPPED_STEPS
+        after = blas_threads()
+    assert len(inside) == 5 and all(threads == {1} for threads in inside)
+    assert after == {2}
