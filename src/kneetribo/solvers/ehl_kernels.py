@@ -33,6 +33,10 @@ Compiled on first use and cached on disk (``cache=True``: ``__pycache__`` next t
 file, or numba's user-wide cache where that is read-only), so a process pays the
 compilation once per installation and machine (~15 s), then ~1 s to load.
 
+The kernels use NumPy's floating-point error model (``error_model="numpy"``): a division
+by zero gives inf or NaN, as in the NumPy code, not a ZeroDivisionError, so a degenerate
+iterate fails the same way (a non-finite residual or correction, then a shorter step).
+
 This module imports numba; :mod:`kneetribo.solvers.ehl_line` imports it only when a run
 uses the kernels.
 """
@@ -47,7 +51,7 @@ from numba import njit
 # ----------------------------------------------------------------------------------------
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, error_model="numpy")
 def lu_solve_inplace(lu, piv, b):  # pragma: no cover - compiled
     """Solve ``A x = b`` in place from getrf's ``(lu, piv)`` (0-based pivots), ``b`` (n, m).
 
@@ -84,7 +88,7 @@ def lu_solve_inplace(lu, piv, b):  # pragma: no cover - compiled
 # ----------------------------------------------------------------------------------------
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, error_model="numpy")
 def _f52_with_derivative(lam, table, lam0, step, log_f0, dlog_f0):  # pragma: no cover
     """:func:`kneetribo.physics.greenwood_tripp.f52_with_derivative` for one array.
 
@@ -95,6 +99,10 @@ def _f52_with_derivative(lam, table, lam0, step, log_f0, dlog_f0):  # pragma: no
     slope = np.empty(lam.size)
     for k in range(lam.size):
         u = (lam[k] - lam0) / step
+        if u != u:  # NaN (a diverged iterate): NaN out, as the NumPy code; no table index
+            value[k] = np.nan
+            slope[k] = np.nan
+            continue
         if u > last:  # beyond the table: no asperity contact
             value[k] = 0.0
             slope[k] = 0.0
@@ -121,7 +129,7 @@ def _f52_with_derivative(lam, table, lam0, step, log_f0, dlog_f0):  # pragma: no
     return value, slope
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, error_model="numpy")
 def jfo_residual(
     z,
     kernel,
@@ -223,7 +231,7 @@ def jfo_residual(
 # ----------------------------------------------------------------------------------------
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, error_model="numpy")
 def _node_bands(c, out):  # pragma: no cover - compiled
     """:func:`kneetribo.physics.reynolds._face_bands` into ``out`` (5, N; offsets -2..2)
     from the face partials ``c[f, k+1] = dPhi_f/dY_{f+k}``; the boundary rows stay 0."""
@@ -237,7 +245,7 @@ def _node_bands(c, out):  # pragma: no cover - compiled
     out[4, n - 2] = 0.0
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, error_model="numpy")
 def jfo_jacobian_parts(
     p,
     h,
@@ -341,7 +349,7 @@ def jfo_jacobian_parts(
 # ----------------------------------------------------------------------------------------
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, error_model="numpy")
 def schur_reduce(
     rhs,
     top,
@@ -406,7 +414,7 @@ def schur_reduce(
     return reduced, y
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, error_model="numpy")
 def schur_complete(kept, y, y_diag, c1, y_c1, fg, y_fg, order):  # pragma: no cover
     """The second half of :meth:`_Factorisation._solve_jfo`: ``x_elim = y - Y x_kept`` and
     the solution (2N+1) in the unknowns' order from the Schur solution ``kept`` (N+1, 1)."""
@@ -429,7 +437,7 @@ def schur_complete(kept, y, y_diag, c1, y_c1, fg, y_fg, order):  # pragma: no co
     return x
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, error_model="numpy")
 def schur_reduce_columns(
     rhs,
     top,
@@ -515,7 +523,7 @@ def schur_reduce_columns(
     return reduced, y
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, error_model="numpy")
 def schur_complete_columns(kept, y, y_diag, c1, y_c1, fg, y_fg, order):  # pragma: no cover
     """:func:`schur_complete` for several right-hand sides: the solutions (2N+1, m)."""
     n, m = y.shape
@@ -541,7 +549,7 @@ def schur_complete_columns(kept, y, y_diag, c1, y_c1, fg, y_fg, order):  # pragm
     return x
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, error_model="numpy")
 def changed_complementarity_rows(
     fb_p, fb_b, dpa, kernel_diagonal, a_ref, d_ref, change_threshold
 ):  # pragma: no cover - compiled
@@ -563,7 +571,7 @@ def changed_complementarity_rows(
     return changed[:count]
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, error_model="numpy")
 def woodbury_correction(
     x0, changed, columns, fb_p, fb_b, dpa, kernel, a_ref, d_ref, slope_ref
 ):  # pragma: no cover - compiled
@@ -590,7 +598,12 @@ def woodbury_correction(
     capacitance = v @ w
     for k in range(count):
         capacitance[k, k] += 1.0
-    solution = np.linalg.solve(capacitance, v @ x0)
+    rhs = v @ x0
+    # non-finite solves (a singular factorisation): a non-finite correction, as the NumPy
+    # code's gesv gives, which the chord iteration rejects; numba's solve would raise
+    if not (np.all(np.isfinite(capacitance)) and np.all(np.isfinite(rhs))):
+        return np.full(size, np.nan)
+    solution = np.linalg.solve(capacitance, rhs)
     return x0 - w @ solution
 
 
@@ -652,7 +665,7 @@ def schur_arrays(schur: dict, row_scale: np.ndarray) -> tuple[tuple, tuple]:
 # ----------------------------------------------------------------------------------------
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, error_model="numpy")
 def schur_prepare(
     top, theta_bands, a, d, g, kernel, kernel_row_max, pivot_threshold, drop_fraction
 ):  # pragma: no cover - compiled
@@ -730,7 +743,7 @@ def schur_prepare(
     return cav, g_used, c1, fg, y_diag, w_q, schur, block, rows
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, error_model="numpy")
 def schur_finish(
     schur, top, theta_bands, kernel, c1, y_c1, fg, w_q, g, d
 ):  # pragma: no cover - compiled
@@ -798,7 +811,7 @@ def schur_finish(
 # ----------------------------------------------------------------------------------------
 
 
-@njit(cache=True, boundscheck=False)
+@njit(cache=True, boundscheck=False, error_model="numpy")
 def chord_update(z, dz, h, kernel, thinning_limit, norm_floor):  # pragma: no cover
     """The damped update of one chord iteration (JFO unknowns ``(Q, theta, H0)``).
 

@@ -236,3 +236,53 @@ def test_numba_requested_but_missing_says_what_to_install(monkeypatch):
     with pytest.raises(ImportError, match=r"kneetribo\[fast\]"):
         E.kernel_module("numba")
     assert E.kernel_module("numpy") is None
+
+
+def test_asperity_table_at_non_finite_films_matches_numpy():
+    # a diverged Newton iterate: NaN stays NaN (the compiled lookup must not index the
+    # table with it), films beyond the table carry no asperity pressure
+    from kneetribo.physics import greenwood_tripp
+
+    table = greenwood_tripp._f52_table()
+    lam = np.array([1.0, np.nan, np.inf, -np.inf, 2.0, -1.0, 1e3])
+    coefficients = np.vstack([table.c0, table.c1, table.c2, table.c3, table.c2_twice])
+    args = (coefficients, table.lam0, table.step, float(table.log_f[0]), float(table.dlog_f[0]))
+    value, slope = ehl_kernels._f52_with_derivative(lam, *args)
+    expected_value, expected_slope = greenwood_tripp.f52_with_derivative(lam)
+    np.testing.assert_allclose(value, expected_value, rtol=1e-13)
+    np.testing.assert_allclose(slope, expected_slope, rtol=1e-13)
+    assert np.isnan(value[1]) and value[2] == 0.0 and value[-1] == 0.0
+
+
+def test_woodbury_update_from_non_finite_solves_is_non_finite_not_an_error(numpy_run_calls):
+    # a singular factorisation gives non-finite update columns: the correction is then
+    # non-finite (the chord iteration rejects it and the step is retried), as with NumPy
+    _, calls = numpy_run_calls
+    disc, schur, _lu, _row_scale, r, fields, _dz = calls[0]
+    n = disc.n
+    fb_p, fb_b = disc._complementarity_slopes(fields)
+    parts = schur["parts"]
+    columns = np.full((disc.size, n), np.nan)
+    changed = np.arange(3, dtype=np.intp)
+    dz = ehl_kernels.woodbury_correction(
+        np.ones(disc.size), changed, columns, fb_p, fb_b, fields["dpa"], disc.kernel,
+        parts.pivot_q, parts.pivot_theta, parts.asperity_slope,
+    )  # fmt: skip
+    assert dz.shape == (disc.size,) and not np.isfinite(dz).any()
+
+
+def test_kernels_divide_by_zero_as_numpy_does():
+    # a zero row of the Schur complement: its row scale is inf (then a singular LU and a
+    # shorter step), as in the NumPy code, not a ZeroDivisionError from compiled code
+    n = 3
+    schur = np.eye(n + 1)
+    schur[1] = 0.0
+    scaled, row_scale, *_ = ehl_kernels.schur_finish(
+        schur, np.zeros((n + 1, n + 1)), np.zeros((5, n)), np.eye(n),
+        np.empty(0, dtype=np.intp), np.empty((0, n + 1), order="F"),
+        np.empty(0, dtype=np.intp), np.ones(n), np.zeros(n), np.ones(n),
+    )  # fmt: skip
+    with np.errstate(divide="ignore"):
+        expected = 1.0 / np.max(np.abs(schur), axis=1)
+    np.testing.assert_array_equal(row_scale, expected)
+    assert np.isinf(row_scale[1]) and np.isfinite(row_scale[[0, 2, 3]]).all()
