@@ -103,7 +103,9 @@ def test_a_run_steps_on_one_blas_thread_and_restores_them(gait_args):
     from threadpoolctl import threadpool_info, threadpool_limits
 
     def blas_threads():
-        return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+        return {
+            i["filepath"]: i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"
+        }
 
     inside = []
     stepper = TransientStepper(
@@ -113,9 +115,13 @@ def test_a_run_steps_on_one_blas_thread_and_restores_them(gait_args):
         progress=lambda fraction: inside.append(blas_threads()),
     )
     with threadpool_limits(limits=2, user_api="blas"):
-        if blas_threads() != {2}:
-            pytest.skip("this OpenBLAS cannot run 2 threads here")
+        # the libraries that take a limit of 2 (another process-wide BLAS, e.g. one that
+        # OpenSim loads, may keep 1 thread whatever it is told)
+        settable = [path for path, threads in blas_threads().items() if threads == 2]
+        if not settable:
+            pytest.skip("no BLAS library here runs 2 threads")
         assert stepper.run(max_steps=5) == RunStatus.STOPPED_STEPS
         after = blas_threads()
-    assert len(inside) == 5 and all(threads == {1} for threads in inside)
-    assert after == {2}
+    assert len(inside) == 5
+    assert all(threads[path] == 1 for threads in inside for path in settable)
+    assert all(after[path] == 2 for path in settable)
