@@ -140,6 +140,23 @@ def _convert_c3d(trial: Path, out: Path, grf, external_loads, *, predict_grf: bo
     "[default: the study's, else no coupling].",
 )
 @click.option(
+    "--model",
+    "own_model",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    help="Run every step on this subject model itself (DM.osim: its skeleton, muscles, "
+    "ligaments and implant knee; IK with its markers, ID, then muscles and both implant "
+    "contacts solved together per frame). No scaling of a generic model.",
+)
+@click.option(
+    "--recruitment",
+    type=click.Choice(["volume-weighted-2", "paper"]),
+    default=None,
+    help="With --model: muscle recruitment criterion (volume-weighted-2: exponent 2, "
+    "volume-weighted, validated on DM; paper: exponent 5) [default: the study's, else "
+    "volume-weighted-2].",
+)
+@click.option(
     "--predict-grf",
     is_flag=True,
     default=False,
@@ -170,6 +187,8 @@ def msk(
     grf_lowpass,
     knee_model,
     knee_muscle_coupling,
+    own_model,
+    recruitment,
     predict_grf,
     friction,
 ) -> None:
@@ -205,6 +224,8 @@ def msk(
         changes["knee_model"] = knee_model
     if knee_muscle_coupling is not None:
         changes["knee_muscle_coupling"] = knee_muscle_coupling
+    if recruitment is not None:
+        changes["recruitment"] = recruitment
     settings = replace(base, **changes)
     try:
         if trial.suffix.lower() == ".c3d":
@@ -223,6 +244,14 @@ def msk(
             grf_settings=_grf_settings(friction) if predict_grf else None,
             c3d_dir=out / "c3d",
         )
+        if own_model is not None:
+            from kneetribo.msk.subject_pipeline import run_subject_model_msk
+
+            own = run_subject_model_msk(inputs, ground, model=own_model, out_dir=out,
+                                        settings=settings, cache_dir=cache)
+            _echo_subject_model(own)
+            click.echo(f"results in {out}")
+            return
         result = run_msk(inputs, ground, out_dir=out, settings=settings, cache_dir=cache)
     except OpenSimToolError as exc:
         click.echo(f"kneetribo: OpenSim failed: {exc}", err=True)
@@ -261,6 +290,28 @@ def msk(
                 click.echo(_peaks_line(c["force_peaks"]))
         click.echo(f"note: {result.contact_split['knee']}")
     click.echo(f"results in {out}")
+
+
+def _echo_subject_model(result) -> None:
+    """The headline lines of a run on the subject's own model."""
+    for k, ((a, b), peaks, frames) in enumerate(
+            zip(result.cycles_s, result.peaks, result.frames, strict=True), start=1):
+        def peak(p, clear=True):
+            if p is None:
+                return "—"
+            note = "" if clear else ", no clear peak"
+            return (f"{p['bw']:.2f} BW at {p['percent']:.0f} % (medial share "
+                    f"{p['medial_share']:.2f}{note})")
+        click.echo(
+            f"cycle {k} ({a:.3f}–{b:.3f} s, {result.recruitment}): tibiofemoral contact force "
+            f"first peak {peak(peaks['first'], peaks['first_clear'])}, trough "
+            f"{peak(peaks['trough'])}, second peak {peak(peaks['second'], peaks['second_clear'])}"
+        )
+        failed = frames["failed"]
+        click.echo(f"  {frames['converged']}/{frames['frames']} frames converged"
+                   + (f"; not converged: {[f['frame'] for f in failed]}" if failed else ""))
+    click.echo(f"marker error RMS mean {1e3 * result.marker_rms_m['mean']:.1f} mm, max "
+               f"{1e3 * result.marker_rms_m['max']:.1f} mm; summary {result.summary_file}")
 
 
 def _peaks_line(peaks: dict) -> str:

@@ -13,6 +13,11 @@ SIDES = {"right": "r", "left": "l"}
 KNEE_MODELS = ("force-dependent", "free-body")
 
 
+#: Recruitment presets of the knee-and-muscle solve
+#: (:data:`kneetribo.solvers.muscle_knee.RECRUITMENT_PRESETS`, checked there by a test).
+RECRUITMENT_NAMES = ("volume-weighted-2", "paper")
+
+
 @dataclass(frozen=True)
 class MskSettings:
     """Settings of the stage-1 pipeline (every one of them enters the cache keys).
@@ -93,6 +98,12 @@ class MskSettings:
         by default: on DM's implant grafted onto the 1-DOF model it raises the
         loading-response peak of the overground trials from 4.1 to 5.3 BW,
         docs/knee_model.md). ``False`` keeps the static-optimisation muscle forces.
+    recruitment : str
+        Muscle recruitment criterion of the knee-and-muscle solve on the subject's own model
+        (``kneetribo msk --model``; :data:`kneetribo.solvers.muscle_knee.RECRUITMENT_PRESETS`):
+        ``"volume-weighted-2"`` (default: exponent 2, volume-weighted, COMAK's criterion on
+        DM; validated against DM's instrumented knee, docs/validation.md) or ``"paper"`` (the
+        seed paper's exponent 5, unweighted).
     """
 
     side: str = "right"
@@ -116,12 +127,16 @@ class MskSettings:
     ik_accuracy: float = 1e-5
     knee_model: str = "force-dependent"
     knee_muscle_coupling: bool = False
+    recruitment: str = "volume-weighted-2"
 
     def __post_init__(self):
         if self.side not in SIDES:
             raise InputError(f"side must be 'right' or 'left', got {self.side!r}")
         if self.cycle_index is not None and self.cycle_index < 1:
             raise InputError(f"cycle_index is 1-based, got {self.cycle_index}")
+        if self.recruitment not in RECRUITMENT_NAMES:
+            raise InputError(f"recruitment must be one of {', '.join(RECRUITMENT_NAMES)}, "
+                             f"got {self.recruitment!r}")
         if self.knee_model not in KNEE_MODELS:
             raise InputError(
                 f"knee_model must be one of {', '.join(KNEE_MODELS)}, got {self.knee_model!r}"

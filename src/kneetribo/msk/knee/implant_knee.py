@@ -128,6 +128,9 @@ class Linearization:
         tibiofemoral pair) on the pair's target, in its frame.
     pair_gf : dict
         Per pair name, its generalized forces [N, N m].
+    pair_pose : dict
+        Per pair name, the pose ``(R, p)`` of its target frame in its casting frame
+        (``x_casting = R x_target + p``; the insert in the femoral component's frame).
     """
 
     coordinates: tuple[str, ...]
@@ -141,6 +144,7 @@ class Linearization:
     ligament_force_N: np.ndarray
     contact: dict
     pair_gf: dict
+    pair_pose: dict
 
 
 def _transform(frame, state):
@@ -225,21 +229,21 @@ class ImplantKnee:
 
     # ---------------------------------------------------------------- construction
     @classmethod
-    def from_dm(cls, data_dir, workdir, *, model=None, **kwargs) -> ImplantKnee:
+    def from_dm(cls, data_dir, workdir, *, model=None, dm_path=None, **kwargs) -> ImplantKnee:
         """DM's leg: DM.osim with its 149 ligaments, the tibiofemoral pair (insert on
         ``tibia_implant``, femoral component on ``femur_implant``) and the patellofemoral
         pair (``patellar_button_contact.stl`` on ``patella_implant``, femoral component),
         both with OpenSim-JAM's lumped layer of the two meshes' properties.
 
         ``model`` is an already written loadable copy (default: one is written into
-        ``workdir``).
+        ``workdir``); ``dm_path`` the model file read (default DM.osim of ``data_dir``).
         """
         from kneetribo.io.contact_mesh import read_contact_mesh
         from kneetribo.msk.knee_model import read_osim_model, write_stripped_model
         from kneetribo.physics.foundation_layer import lumped_layer
 
         data_dir = Path(data_dir)
-        dm_path = data_dir / "grand-challenge-dm" / "model" / "DM.osim"
+        dm_path = Path(dm_path or data_dir / "grand-challenge-dm" / "model" / "DM.osim")
         implant = data_dir / "grand-challenge-dm" / "implant"
         dm = read_osim_model(dm_path)
         model_path = model or write_stripped_model(dm_path, workdir, keep_ligaments=True)
@@ -285,6 +289,12 @@ class ImplantKnee:
     def translational_coordinates(self) -> frozenset[str]:
         """Names of the model's translational coordinates (in m; the others in rad)."""
         return frozenset(n for n, c in self._coords.items() if c.getMotionType() == 2)
+
+    def frame_offset(self, frame: str, in_frame: str):
+        """Pose ``(R, p)`` of OpenSim frame ``frame`` in ``in_frame`` at the current pose."""
+        ra, pa = _transform(self._frame(in_frame), self.state)
+        rb, pb = _transform(self._frame(frame), self.state)
+        return ra.T @ rb, ra.T @ (pb - pa)
 
     def secondary_values(self) -> np.ndarray:
         return np.array([self._coords[c].getValue(self.state) for c in self.secondary])
@@ -383,7 +393,7 @@ class ImplantKnee:
             q_secondary=np.array(base[n - ns:]), passive_gf=tau_lig + tau_c,
             ligament_gf=tau_lig, contact_gf=tau_c, stiffness=stiff,
             muscle_gf_per_N=-a_mus, ligament_force_N=force, contact=contact,
-            pair_gf=pair_gf)
+            pair_gf=pair_gf, pair_pose={p.name: poses0[j] for j, p in enumerate(self.pairs)})
 
 
 __all__ = ["DM_PATELLA_MESH", "DM_PRIMARY", "DM_SECONDARY", "ImplantKnee", "Linearization",

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import time
+import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
@@ -38,6 +39,7 @@ import numpy as np
 
 from kneetribo.io.sto import read_sto
 from kneetribo.msk.cache import StepCache
+from kneetribo.msk.contact_split import ContactSplitCycle
 from kneetribo.msk.knee.implant_knee import DM_SECONDARY, ImplantKnee
 from kneetribo.solvers.muscle_knee import (
     RECRUITMENT_PRESETS,
@@ -102,8 +104,23 @@ def _add_couplers(source: Path, target: Path, sweep: dict) -> None:
         c.setDependentCoordinateName(name)
         c.setFunction(spline)
         model.addConstraint(c)
+    # the splines may ask for values outside a coordinate's range at the ends of the sweep;
+    # a clamped coordinate would then make the coupled pose unassemblable
+    for name in ("knee_flex_r", *DM_SECONDARY):
+        model.updCoordinateSet().get(name).set_clamped(False)
     model.finalizeConnections()
     model.printToXML(str(target))
+
+
+def _drop_display_meshes(path: Path) -> None:
+    """Remove the display ``Mesh`` geometry (its files are not in the data; OpenSim would
+    print one warning per missing file, ~300 lines, on every load)."""
+    tree = ET.parse(path)
+    for parent in tree.getroot().iter():
+        for child in list(parent):
+            if child.tag == "Mesh":
+                parent.remove(child)
+    tree.write(path, encoding="UTF-8", xml_declaration=True)
 
 
 def write_models(folder: Path, *, dm_path: Path, data_dir: Path,
@@ -113,7 +130,9 @@ def write_models(folder: Path, *, dm_path: Path, data_dir: Path,
 
     lig = write_stripped_model(dm_path, folder, keep_ligaments=True, name="dm_ligaments.osim")
     write_stripped_model(dm_path, folder, keep_ligaments=False, name="dm_id.osim")
-    knee = ImplantKnee.from_dm(data_dir, folder, model=lig)
+    for path in (lig, folder / "dm_id.osim"):
+        _drop_display_meshes(path)
+    knee = ImplantKnee.from_dm(data_dir, folder, model=lig, dm_path=dm_path)
     sweep = _passive_sweep(knee, COUPLER_FLEXION_DEG, progress)
     _add_couplers(folder / "dm_id.osim", folder / "dm_ik.osim", sweep)
     (folder / "passive_sweep.json").write_text(json.dumps(
@@ -191,7 +210,7 @@ def solve_cycle(knee: ImplantKnee, times, names, q, u, id_gf, settings: MuscleKn
     n = len(times)
     out = {k: [] for k in ("q_secondary", "activation", "muscle_force_N", "reserve_gf",
                            "residual", "iterations", "converged", "reason", "seconds",
-                           "ligament_force_N", "pf_force_N", "tf")}
+                           "ligament_force_N", "pf_force_N", "tf", "tf_pose")}
     q_prev = None
     a_prev = None
     for i in range(n):
@@ -226,11 +245,63 @@ def solve_cycle(knee: ImplantKnee, times, names, q, u, id_gf, settings: MuscleKn
         out["ligament_force_N"].append(lin.ligament_force_N)
         out["pf_force_N"].append(lin.contact["pf_contact"]["total"].force_magnitude_N)
         out["tf"].append(lin.contact["knee_contact"])
+        out["tf_pose"].append(lin.pair_pose["knee_contact"])
         out["seconds"].append(time.perf_counter() - start)
         progress(f"frame {i + 1}/{n}: {sol.reason} in {sol.iterations} it, "
                  f"TF {lin.contact['knee_contact']['total'].force_magnitude_N:.0f} N, "
                  f"PF {out['pf_force_N'][-1]:.0f} N, {out['seconds'][-1]:.2f} s")
     return out
+
+
+# ------------------------------------------------------------------------ cycle results
+def ligament_groups(names) -> dict[str, list[int]]:
+    """Bundle indices per ligament (``PT1`` … ``PT30`` → ``PT``)."""
+    groups: dict[str, list[int]] = {}
+    for i, n in enumerate(names):
+        groups.setdefault(n.rstrip("0123456789"), []).append(i)
+    return groups
+
+
+def _split_cycle(knee: ImplantKnee, times, flexion, out: dict, tf_names) -> ContactSplitCycle:
+    """The tibiofemoral part of a solved cycle as the contact split's record (so stage 2,
+    the CoP-path velocities and the fluoroscopy comparison read it as they read that)."""
+    n = len(times)
+    rot_ti, p_ti = knee.frame_offset(knee.pairs[0].target_frame, "/bodyset/tibia_r")
+    anterior = rot_ti.T @ np.array([1.0, 0.0, 0.0])
+    comps = ("medial", "lateral", "total")
+    force = {c: np.array([tf[c].force_N for tf in out["tf"]]) for c in comps}
+    cop = {c: np.array([tf[c].centre_of_pressure_m for tf in out["tf"]]) for c in comps}
+    poses = out["tf_pose"]
+    rot = np.array([r for r, _ in poses])
+    trans = np.array([p for _, p in poses])
+    cop_f = {c: np.einsum("nij,nj->ni", rot, cop[c]) + trans for c in comps}
+    # reaction of the femur on the tibia (contact only), tibia frame, about its origin
+    f_t = force["total"] @ rot_ti.T
+    m_i = np.array([tf["total"].moment_Nm for tf in out["tf"]])
+    m_t = m_i @ rot_ti.T + np.cross(p_ti, f_t)
+    res = np.array(out["residual"])
+    rot_eq = knee.rotational
+    q = np.array(out["q_secondary"])
+    idx = [knee.secondary.index(c) for c in tf_names]
+    nan = np.full((n, 3), np.nan)
+    return ContactSplitCycle(
+        time_s=np.asarray(times), flexion_rad=np.asarray(flexion), frames=np.arange(n),
+        reaction_force_N=f_t, reaction_moment_Nm=m_t, applied_force_N=nan,
+        applied_moment_Nm=nan, force_N=force, cop_insert_m=cop, cop_femur_m=cop_f,
+        cop_ap_m={c: cop[c] @ anterior for c in comps},
+        cop_ml_m={c: cop[c][:, 2] for c in comps},
+        contact_area_m2={c: np.array([tf[c].contact_area_m2 for tf in out["tf"]])
+                         for c in comps},
+        peak_pressure_Pa={c: np.array([tf[c].peak_pressure_Pa for tf in out["tf"]])
+                          for c in comps},
+        secondary_names=tuple(tf_names), secondary=q[:, idx], implant_rotation=rot,
+        implant_translation_m=trans,
+        ligament_force_total_N=np.array(out["ligament_force_N"]).sum(axis=1),
+        force_residual_N=np.abs(res[:, ~rot_eq]).max(axis=1),
+        moment_residual_Nm=np.abs(res[:, rot_eq]).max(axis=1),
+        converged=np.array(out["converged"], dtype=bool), status=tuple(out["reason"]),
+        iterations=np.array(out["iterations"]), time_per_frame_s=np.array(out["seconds"]),
+        anterior_in_insert=anterior, source="knee-and-muscle solve on the subject's model")
 
 
 __all__ = ["COUPLER_FLEXION_DEG", "DmModels", "RECRUITMENT_PRESETS", "frame_inputs",
