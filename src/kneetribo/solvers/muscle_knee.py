@@ -43,7 +43,7 @@ method applied to goal directed movements. *J Biomech* 27:953-960 (volume-weight
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -119,6 +119,16 @@ class MuscleKneeSettings:
         the residual piecewise smooth: it may stall at a few N while the pose is settled to
         well below fluoroscopy's 0.5 mm / 0.5 deg).
     min_activation : float
+    damping_translation_N_per_m, damping_rotation_Nm_per_rad : float
+        Stiffness floor added to the secondary equations' Jacobian (not to the residual):
+        Levenberg damping for directions the passive structures barely hold.
+    stall_iterations : int
+        A frame whose best residual has not fallen by 1 % over this many iterations stops
+        as ``stalled``.
+    polish_iterations : int
+        Iterations without damping in the muscles' levers after a damped solve converged
+        (if they do not converge, the damped equilibrium is kept, reason
+        ``converged (damped levers)``).
     """
 
     criterion: RecruitmentCriterion = VOLUME_WEIGHTED_2
@@ -130,6 +140,10 @@ class MuscleKneeSettings:
     step_tolerance_m: float = 2e-5
     step_tolerance_rad: float = 2e-4
     min_activation: float = MIN_ACTIVATION
+    damping_translation_N_per_m: float = 2e4
+    damping_rotation_Nm_per_rad: float = 5.0
+    stall_iterations: int = 8
+    polish_iterations: int = 6
 
 
 @dataclass(frozen=True)
@@ -154,8 +168,9 @@ class FrameSolution:
     iterations : int
     converged : bool
     reason : str
-        ``converged``, ``step`` (settled by the step test), ``max_iterations``,
-        ``recruitment_failed`` or ``non_finite``.
+        ``converged``, ``step`` (settled by the step test), ``converged (damped levers)``
+        (an equilibrium within tolerance whose muscle levers used the damped stiffness),
+        ``max_iterations``, ``stalled`` or ``non_finite``.
     history : list of float
         Largest scaled residual per iteration.
     """
@@ -231,6 +246,27 @@ def solve_frame(linearize: Callable[[np.ndarray], Linearized], *, capacity_N, pa
         Which equation coordinates are rotations.
     """
     s = settings
+    first = _iterate(linearize, capacity_N, passive_N, volume_m3, inverse_dynamics_gf, q0,
+                     rotational, s, initial_activation, damped=True,
+                     max_iterations=s.max_iterations)
+    if not first.converged:
+        return first
+    # polish without damping (Newton from a converged point): the damped stiffness in the
+    # muscles' levers leaves an equilibrium that is not the criterion's optimum (the unit
+    # tests measure the difference)
+    polish = _iterate(linearize, capacity_N, passive_N, volume_m3, inverse_dynamics_gf,
+                      first.q_secondary, rotational, s, first.activation, damped=False,
+                      max_iterations=s.polish_iterations)
+    if polish.converged:
+        return replace(polish, iterations=first.iterations + polish.iterations,
+                       history=first.history + polish.history)
+    return replace(first, reason="converged (damped levers)")
+
+
+def _iterate(linearize, capacity_N, passive_N, volume_m3, inverse_dynamics_gf, q0, rotational,
+             s: MuscleKneeSettings, initial_activation, *, damped: bool,
+             max_iterations: int) -> FrameSolution:
+    """Sequential linearisation from ``q0`` (see :func:`solve_frame`)."""
     c = np.asarray(capacity_N, dtype=float)
     pas = np.asarray(passive_N, dtype=float)
     tau_id = np.asarray(inverse_dynamics_gf, dtype=float)
@@ -243,7 +279,7 @@ def solve_frame(linearize: Callable[[np.ndarray], Linearized], *, capacity_N, pa
     reason = "max_iterations"
     relax = 1.0
     iterations = 0
-    for iterations in range(1, s.max_iterations + 1):  # noqa: B007 - the count is reported
+    for iterations in range(1, max_iterations + 1):  # noqa: B007 - the count is reported
         lin = linearize(q)
         n_p = lin.n_primary
         rot_s = rot[n_p:]
@@ -253,10 +289,13 @@ def solve_frame(linearize: Callable[[np.ndarray], Linearized], *, capacity_N, pa
         if not (np.all(np.isfinite(tau0)) and np.all(np.isfinite(lin.stiffness))):
             reason = "non_finite"
             break
-        # K_SS is negative definite at a stable equilibrium; a small shift keeps a direction
-        # without stiffness (a patella out of contact) from producing an unbounded step
-        shift = 1e-8 * np.abs(np.diag(k_ss)).max() * np.eye(len(q))
-        k_inv = np.linalg.inv(k_ss - shift)
+        # K_SS is negative definite at a stable equilibrium; a floor of stiffness on every
+        # secondary coordinate (Levenberg damping: it shortens the step, not the residual)
+        # keeps a direction without stiffness (an unloaded patella) from an unbounded step
+        # and the muscles' levers through it from jumping between iterations
+        floor = (np.where(rot_s, s.damping_rotation_Nm_per_rad, s.damping_translation_N_per_m)
+                 if damped else 1e-9 * np.abs(np.diag(k_ss)).max())
+        k_inv = step_inv = np.linalg.inv(k_ss - np.diag(np.broadcast_to(floor, len(q))))
         mix = k_ps @ k_inv
         a_eff = arms[:n_p] - mix @ arms[n_p:]
         sec_rhs = tau0[n_p:] - tau_id[n_p:]
@@ -268,7 +307,7 @@ def solve_frame(linearize: Callable[[np.ndarray], Linearized], *, capacity_N, pa
         force = a * c + pas
         residual = arms @ force + tau0 - tau_id
         residual[:n_p] += r
-        dq = -k_inv @ (arms[n_p:] @ force + sec_rhs)
+        dq = -step_inv @ (arms[n_p:] @ force + sec_rhs)
         history.append(float(np.max(np.abs(residual) / tol)))
         step_tol = np.where(rot_s, s.step_tolerance_rad, s.step_tolerance_m)
         if not (np.all(np.isfinite(residual)) and np.all(np.isfinite(dq))):
@@ -279,6 +318,10 @@ def solve_frame(linearize: Callable[[np.ndarray], Linearized], *, capacity_N, pa
             break
         if np.all(np.abs(dq) <= step_tol) and np.all(np.abs(residual[:n_p]) <= tol[:n_p]):
             reason = "step"
+            break
+        if (len(history) > s.stall_iterations
+                and min(history[-s.stall_iterations:]) > 0.99 * min(history[:-s.stall_iterations])):
+            reason = "stalled"  # no 1 % progress over the last stall_iterations
             break
         # relaxation: halved when the residual grew (a soft patellar rotation otherwise
         # makes the full step oscillate between two poses), regrown when it falls

@@ -59,7 +59,8 @@ def closed_form(tau_id, weights=(1.0, 1.0)):
 SETTINGS = MuscleKneeSettings(criterion=RecruitmentCriterion("p2", 2.0, False, 1e3),
                               force_tolerance_N=1e-6, moment_tolerance_Nm=1e-6,
                               step_tolerance_m=0.0, step_tolerance_rad=0.0,
-                              max_step_translation_m=1.0, min_activation=0.0)
+                              max_step_translation_m=1.0, min_activation=0.0,
+                              damping_translation_N_per_m=0.0, damping_rotation_Nm_per_rad=0.0)
 
 
 def test_linear_knee_matches_the_closed_form():
@@ -73,6 +74,23 @@ def test_linear_knee_matches_the_closed_form():
     np.testing.assert_allclose(sol.q_secondary, [x], rtol=1e-7)
     assert np.all(np.abs(sol.residual) < 1e-5)
     assert np.all(np.abs(sol.reserve_gf) < 1e-3)
+
+
+def test_damping_changes_the_path_not_the_solution():
+    """The stiffness floor (Levenberg damping) slows the iteration, the answer stays."""
+    tau_id = np.array([20.0, -50.0])
+    damped = MuscleKneeSettings(criterion=SETTINGS.criterion, force_tolerance_N=1e-6,
+                                moment_tolerance_Nm=1e-6, step_tolerance_m=0.0,
+                                step_tolerance_rad=0.0, max_step_translation_m=1.0,
+                                min_activation=0.0, max_iterations=80,
+                                damping_translation_N_per_m=K)
+    sol = solve_frame(linear_knee, capacity_N=CAP, passive_N=np.zeros(2),
+                      volume_m3=np.ones(2), inverse_dynamics_gf=tau_id, q0=np.array([X0]),
+                      rotational=np.array([True, False]), settings=damped)
+    a, x = closed_form(tau_id)
+    assert sol.converged and sol.iterations > 3
+    np.testing.assert_allclose(sol.activation, a, rtol=1e-4)
+    np.testing.assert_allclose(sol.q_secondary, [x], rtol=1e-6)
 
 
 def test_the_muscles_load_the_secondary_equation():
@@ -94,7 +112,8 @@ def test_volume_weights_shift_load_to_the_large_muscle():
     settings = MuscleKneeSettings(criterion=RecruitmentCriterion("v", 2.0, True, 1e3),
                                   force_tolerance_N=1e-6, moment_tolerance_Nm=1e-6,
                                   step_tolerance_m=0.0, step_tolerance_rad=0.0,
-                                  max_step_translation_m=1.0, min_activation=0.0)
+                                  max_step_translation_m=1.0, min_activation=0.0,
+                                  damping_translation_N_per_m=0.0)
     volumes = np.array([3.0, 1.0])
     sol = solve_frame(linear_knee, capacity_N=CAP, passive_N=np.zeros(2), volume_m3=volumes,
                       inverse_dynamics_gf=tau_id, q0=np.array([X0]),
@@ -116,7 +135,8 @@ def test_nonlinear_knee_against_a_direct_constrained_optimum():
                           criterion=SETTINGS.criterion, force_tolerance_N=1e-6,
                           moment_tolerance_Nm=1e-6, step_tolerance_m=0.0,
                           step_tolerance_rad=0.0, max_step_translation_m=1e-3,
-                          min_activation=0.0, max_iterations=60))
+                          min_activation=0.0, max_iterations=60,
+                          damping_translation_N_per_m=0.0))
 
     def constraints(z):
         a, x = z[:2], z[2]

@@ -52,6 +52,9 @@ from kneetribo.solvers.muscle_knee import (
 COUPLER_FLEXION_DEG = tuple(range(-10, 121, 5))
 #: Muscle activation of the passive equilibrium (the solve's lower bound).
 PASSIVE_ACTIVATION = 0.01
+#: A frame whose warm-started solve ends with a scaled residual (residual / tolerance) above
+#: this is solved again from the IK pose (a start that led the linearisation astray).
+RETRY_ABOVE = 50.0
 #: Frames per cycle (the cycle files' 0, 1, ..., 100 %).
 CYCLE_POINTS = 101
 
@@ -225,7 +228,7 @@ def solve_cycle(knee: ImplantKnee, times, names, q, u, id_gf, settings: MuscleKn
                         inverse_dynamics_gf=id_gf[i], rotational=knee.rotational,
                         settings=settings)
         sol = solve(q0=q_ik if q_prev is None else q_prev, initial_activation=a_prev)
-        if not sol.converged and q_prev is not None:
+        if not sol.converged and q_prev is not None and min(sol.history) > RETRY_ABOVE:
             # retry from the IK pose (the passive path): a warm start next to a sharp change
             # of the contact can lead the linearisation astray
             retry = solve(q0=q_ik)
