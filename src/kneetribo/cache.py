@@ -59,7 +59,12 @@ MSK_MODULES = (
     "kneetribo.io.c3d",
     "kneetribo.io.c3d_plates",
     "kneetribo.solvers.equilibrium",
+    "kneetribo.solvers.muscle_knee",
+    "kneetribo.solvers.recruitment",
     "kneetribo.physics.implant_frames",
+    "kneetribo.physics.elastic_foundation",
+    "kneetribo.physics.foundation_layer",
+    "kneetribo.physics.ligament",
 )
 
 #: Code of stages 2 and 3 (a study's tribo tasks, the sensitivity cases): the chain, its

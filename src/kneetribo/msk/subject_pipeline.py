@@ -189,9 +189,13 @@ def run_subject_model_msk(
     out_dir: str | os.PathLike,
     settings: MskSettings | None = None,
     cache_dir: str | os.PathLike | None = None,
+    models_cache_dir: str | os.PathLike | None = None,
     progress: Callable[[str], None] = _progress,
 ) -> SubjectModelResult:
     """IK → ID → knee-and-muscle solve on ``model`` (DM.osim) for one trial.
+
+    ``models_cache_dir``: where the ``dmmodel`` step (the model copies and the passive sweep,
+    ~70 s, the same for every trial) is cached; default the step cache ``cache_dir``.
 
     Raises
     ------
@@ -218,7 +222,8 @@ def run_subject_model_msk(
              + ", ".join(f"{a:.3f}–{b:.3f} s" for a, b in data.cycles))
     seconds = {}
     models_step_start = _clock()
-    models = prepare_models(cache, model, data_root, progress)
+    models_cache = StepCache(models_cache_dir) if models_cache_dir else cache
+    models = prepare_models(models_cache, model, data_root, progress)
     seconds["dmmodel"] = _clock() - models_step_start
     marker_file = clean_markers(cache, trial.markers_trc, data.markers)
     placement = tuple(data.events["placement_cycle"])

@@ -288,6 +288,7 @@ class Study:
             residual_optimal_force_n=m.residual_optimal_force_n,
             knee_model=m.knee_model,
             knee_muscle_coupling=m.knee_muscle_coupling,
+            recruitment=m.recruitment,
         )
 
     def tribo_stage(self):

@@ -38,6 +38,9 @@ class TrialConfig(_Strict):
     external_loads: str | None = None
     static: str | None = None
     subject_model: str | None = None
+    #: run stage 1 on this subject model itself (DM.osim: IK, ID and the knee-and-muscle
+    #: solve with its implant knee; ``kneetribo msk --model``), needs grf and external_loads
+    model: str | None = None
     predict_grf: bool = False
     compartment_loads: list[str] | None = None
     knee_reaction: list[str] | None = None
@@ -50,8 +53,12 @@ class TrialConfig(_Strict):
                 "give exactly one of 'markers', 'compartment_loads' or 'knee_reaction' "
                 f"(got {given or 'none'})"
             )
-        if self.markers is None and (self.grf or self.external_loads or self.static):
-            raise ValueError("'grf', 'external_loads' and 'static' go with 'markers'")
+        if self.markers is None and (self.grf or self.external_loads or self.static
+                                     or self.model):
+            raise ValueError("'grf', 'external_loads', 'static' and 'model' go with 'markers'")
+        if self.model and not (self.grf and self.external_loads):
+            raise ValueError("'model' (stage 1 on the subject's own model) needs measured "
+                             "plates: 'grf' and 'external_loads'")
         return self
 
     @property
@@ -266,6 +273,9 @@ class MskConfig(_Strict):
     knee_model: Literal["force-dependent", "free-body"] = _msk_default("knee_model")
     #: false: the force-dependent knee keeps the static-optimisation muscle forces.
     knee_muscle_coupling: bool = _msk_default("knee_muscle_coupling")
+    #: recruitment of the knee-and-muscle solve on a trial's own ``model``:
+    #: "volume-weighted-2" (validated on DM) or "paper" (exponent 5).
+    recruitment: Literal["volume-weighted-2", "paper"] = _msk_default("recruitment")
 
 
 class ChainConfig(_Strict):

@@ -53,6 +53,7 @@ _MSK_FILE_OPTIONS = (
     ("external_loads", "external_loads_file"),
     ("static", "static_trc"),
     ("subject_model", "subject_model"),
+    ("model", "own_model"),
 )
 
 

@@ -283,7 +283,27 @@ def _run_msk_here(task: MskTask) -> dict:
     start = time.perf_counter()
     Path(task.out_dir).mkdir(parents=True, exist_ok=True)
     # (stdout, where OpenSim prints, is the task's console.log: see execute_msk_task)
-    trial, ground = inputs_from_options(**task.options)
+    options = dict(task.options)
+    own_model = options.pop("own_model", None)
+    trial, ground = inputs_from_options(**options)
+    if own_model is not None:
+        from kneetribo.msk.subject_pipeline import run_subject_model_msk
+
+        # the model copies and their passive sweep are the same for every trial: one entry
+        # beside the tasks' folders
+        own = run_subject_model_msk(trial, ground, model=own_model, out_dir=task.out_dir,
+                                    settings=settings,
+                                    models_cache_dir=Path(task.out_dir).parent / "models",
+                                    progress=lambda message: None)
+        return write_msk_record(
+            task, cycle_files=own.cycle_files, wall_time_s=time.perf_counter() - start,
+            step_seconds=own.step_seconds, so_failed_frames=0,
+            peak_force_bw_first_half=[p["first"]["bw"] if p["first"] else None
+                                      for p in own.peaks],
+            peak_force_bw_second_half=[p["second"]["bw"] if p["second"] else None
+                                       for p in own.peaks],
+            knee_model="subject-model", recruitment=own.recruitment,
+            frames_converged=[f["converged"] for f in own.frames])
     result = run_msk(
         trial, ground, out_dir=task.out_dir, settings=settings, progress=lambda message: None
     )
