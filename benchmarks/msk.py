@@ -1,6 +1,17 @@
-"""Benchmark: stage 1 on one DM og1 gait cycle, free-body knee vs force-dependent knee.
+"""Benchmark: stage 1 on one DM og1 gait cycle, free-body knee vs force-dependent knee, or
+(``--model``) the whole of stage 1 on DM.osim itself.
 
-Run with ``KNEETRIBO_DATA`` set: ``python benchmarks/msk.py``. One fresh cache: the
+Run with ``KNEETRIBO_DATA`` set: ``python benchmarks/msk.py [--model]``.
+
+``--model``: ``run_subject_model_msk`` on og1 from a fresh cache, twice in the same process:
+the first run pays the one-off ``dmmodel`` step (model copies and the passive sweep of the IK
+couplers, the same for every trial of the machine), the second reuses it (the cost of a
+further trial), so the per-cycle cost is measured beside the one-off one. Per step seconds;
+for the knee-and-muscle solve its linearisations, OpenSim poses, the seconds in the OpenSim
+poses, in the contact evaluations and in the rest (recruitment, bookkeeping); target
+≤ 90 s for one cycle from IK to the knee solve.
+
+Default: one fresh cache: the
 free-body run (IK + ID + SO + JR; target ≤ 60 s on 2 cores) comes first, then the
 force-dependent knee on the *same* cache, so the second run adds only the step ``contact``
 (muscles and DM's implant knee per frame; target ≤ 3 min per cycle on one core). Prints a JSON
@@ -43,8 +54,51 @@ def _run(knee_model: str, folder: Path, cache: Path) -> dict:
     return out
 
 
+def _run_own_model(folder: Path, models_cache: Path) -> dict:
+    from kneetribo.msk.subject_pipeline import run_subject_model_msk
+
+    trc = example_file("grand-challenge-dm/motion/DM_ngait_og1_new.trc")
+    xml = example_file("grand-challenge-dm/motion/DM_ngait_og1_external_loads.xml")
+    grf = example_file("grand-challenge-dm/motion/DM_ngait_og1_grf.sto")
+    model = example_file("grand-challenge-dm/model/DM.osim")
+    start = time.perf_counter()
+    result = run_subject_model_msk(
+        TrialInputs(trc, 69.98), MeasuredGrf(xml, grf), model=model, out_dir=folder,
+        models_cache_dir=models_cache, settings=MskSettings(side="right"),
+        progress=lambda _: None)
+    total = time.perf_counter() - start
+    steps = result.step_seconds
+    per_cycle = total - steps.get("dmmodel", 0.0)
+    frames = result.frames[0]
+    work = frames["work"]
+    solve = steps["kneemuscle_cycle1"]
+    return {"total_wall_s": total, "steps_s": steps, "per_cycle_s": per_cycle,
+            "frames_converged": frames["converged"], "frames": frames["frames"],
+            "iterations": frames["iterations"], "work": work,
+            "solve_other_s": solve - work["opensim_s"] - work["contact_s"],
+            "ms_per_linearization": 1e3 * (work["opensim_s"] + work["contact_s"])
+            / max(work["linearizations"], 1),
+            "peaks": result.peaks[0]}
+
+
+def main_own_model() -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        first = _run_own_model(folder / "first", folder / "models")
+        second = _run_own_model(folder / "second", folder / "models")
+    print(json.dumps({"first_run": first, "second_run": second,
+                      "target_s_per_cycle": 90.0,
+                      "ratio_second_to_first": second["total_wall_s"] / first["total_wall_s"]},
+                     indent=1, default=str))
+
+
 def main() -> None:
     """Both knees on one fresh cache; per-step seconds and the ratio as JSON."""
+    import sys
+
+    if "--model" in sys.argv[1:]:
+        main_own_model()
+        return
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         free = _run("free-body", folder, folder / "cache")

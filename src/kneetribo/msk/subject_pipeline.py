@@ -127,7 +127,8 @@ def _solve_cycle_step(folder: Path, *, models, motion, id_table, cycle, settings
         ligament_names=np.array(knee.ligament_names), pf_force_N=np.array(out["pf_force_N"]),
         inverse_dynamics_gf=gf)
     return {"frames": len(times), "converged": int(np.sum(out["converged"])),
-            "seconds": float(np.sum(out["seconds"])),
+            "seconds": float(np.sum(out["seconds"])), "work": out["work"],
+            "iterations": int(np.sum(out["iterations"])),
             "failed": [{"frame": i, "reason": r} for i, (r, ok) in
                        enumerate(zip(out["reason"], out["converged"], strict=True)) if not ok]}
 
@@ -280,7 +281,9 @@ def run_subject_model_msk(
         result.peaks.append(_peak_summary(peaks, split))
         result.frames.append({"frames": len(split.time_s),
                               "converged": int(np.sum(split.converged)),
-                              "failed": summary.get("failed", [])})
+                              "failed": summary.get("failed", []),
+                              "work": summary.get("work", {}),
+                              "iterations": summary.get("iterations")})
     result.step_seconds = seconds
     path = out_dir / f"{stem_name}_summary.json"
     result.summary_file = str(path)

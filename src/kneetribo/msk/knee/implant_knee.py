@@ -35,6 +35,7 @@ load-dependent behavior of the tibiofemoral and patellofemoral joints during mov
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -222,6 +223,9 @@ class ImplantKnee:
         self._frames = [(self._frame(p.casting_frame), self._frame(p.target_frame))
                         for p in self.pairs]
         self._previous = [None] * len(self.pairs)
+        #: Work counters of :meth:`linearize` (calls, OpenSim poses, seconds in the OpenSim
+        #: poses and in the contact evaluations), for the benchmarks.
+        self.work = {"linearizations": 0, "poses": 0, "opensim_s": 0.0, "contact_s": 0.0}
         self.set_pose({})
 
     def _frame(self, path):
@@ -343,6 +347,7 @@ class ImplantKnee:
             self.set_secondary(q_secondary)
         n = len(self.coordinates)
         ns = len(self.secondary)
+        t0 = time.perf_counter()
         base = [self._coords[c].getValue(self.state) for c in self.coordinates]
         lig0, mus0, poses0 = self._pose_data()
         a_lig = np.empty((n, len(lig0)))
@@ -364,6 +369,7 @@ class ImplantKnee:
             for j in range(len(self.pairs)):
                 twists[j][k] = twist_central_difference(pp[j], pm[j], poses0[j], h)
         self.model.realizePosition(self.state)
+        t1 = time.perf_counter()
         force = blankevoort_force_N(lig0, self.slack_length_m, self.linear_stiffness_N,
                                     self.transition_strain)
         dfdl = blankevoort_stiffness_N_per_m(lig0, self.slack_length_m,
@@ -388,6 +394,11 @@ class ImplantKnee:
             jac6 = contact_jacobian(pair.target, fp)
             g = twists[j]
             stiff += -g @ jac6 @ g[sec].T if g.size else 0.0
+        w = self.work
+        w["linearizations"] += 1
+        w["poses"] += 2 * n + 1
+        w["opensim_s"] += t1 - t0
+        w["contact_s"] += time.perf_counter() - t1
         return Linearization(
             coordinates=self.coordinates, n_primary=n - ns,
             q_secondary=np.array(base[n - ns:]), passive_gf=tau_lig + tau_c,

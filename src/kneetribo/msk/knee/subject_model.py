@@ -253,6 +253,7 @@ def solve_cycle(knee: ImplantKnee, times, names, q, u, id_gf, settings: MuscleKn
         progress(f"frame {i + 1}/{n}: {sol.reason} in {sol.iterations} it, "
                  f"TF {lin.contact['knee_contact']['total'].force_magnitude_N:.0f} N, "
                  f"PF {out['pf_force_N'][-1]:.0f} N, {out['seconds'][-1]:.2f} s")
+    out["work"] = dict(knee.work)
     return out
 
 
