@@ -1,7 +1,7 @@
 """Contact-based medial/lateral split of a stage-1 cycle on DM's implant knee (benchmark).
 
 Solves every frame of a stage-1 per-cycle file on DM's knee (ligaments + elastic-foundation
-contact; :mod:`kneetribo.msk.contact_split`), saves the per-frame result, and compares it
+contact; :mod:`kneetribo.msk.knee.contact_split`), saves the per-frame result, and compares it
 with the free-body split of the same cycle, with DM's fluoroscopy and (``--tribo``) in
 stage 3. Run (2 shared cores: ~2-4 min for 101 frames, stage 3 ~10 s)::
 
@@ -50,13 +50,13 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    from kneetribo.msk.contact_paths import contact_compartment_inputs
-    from kneetribo.msk.contact_split import (
+    from kneetribo.msk.knee.contact_paths import contact_compartment_inputs
+    from kneetribo.msk.knee.contact_split import (
         ReactionFrameMap,
         fluoroscopy_comparison,
         solve_contact_cycle,
     )
-    from kneetribo.msk.knee_equilibrium import KneeEquilibrium
+    from kneetribo.msk.knee.equilibrium import KneeEquilibrium
     from kneetribo.pipeline import KneeReactionCycle
 
     reaction = KneeReactionCycle.from_msk_netcdf(args.cycle)

@@ -22,7 +22,7 @@ reaction side by side:
   plate, 20 N) and over 20 % of the cycle to toe-off (after the double support that is off
   the plates in og3–og9, docs/msk.md);
 - knee flexion range in stance (``knee_angle_r``);
-- DM's fluoroscopy (:func:`kneetribo.msk.contact_split.fluoroscopy_comparison`; the solved
+- DM's fluoroscopy (:func:`kneetribo.msk.knee.contact_split.fluoroscopy_comparison`; the solved
   implant pose of the contact step's ``contact.npz``): RMS of AP translation, IE, VV and
   flexion, with and without the mean offset, sampled at the same % of the cycle; and matched
   by knee flexion (each frame against the fluoroscopy sample of closest flexion within
@@ -169,7 +169,7 @@ def pelvis_residuals(so_file: Path | None, cycle, stance, bw: float) -> dict:
 
 def contact_cycle_for(out: Path, time_s: np.ndarray):
     """The contact step's ``ContactSplitCycle`` of this cycle (matched by its times)."""
-    from kneetribo.msk.contact_step import load_contact_cycle
+    from kneetribo.msk.knee.contact_step import load_contact_cycle
 
     for p in sorted((out / "cache").glob("contact-*/contact.npz")):
         split = load_contact_cycle(p)
@@ -229,8 +229,8 @@ def _peak_block(pct, total, medial, lateral, bw) -> dict:
 def analyse_cycle(nc: Path, out: Path, run: dict, spacing_m: float) -> dict:
     import xarray as xr
 
-    from kneetribo.msk.contact_split import fluoroscopy_comparison
     from kneetribo.msk.gait_cycles import body_weight_n
+    from kneetribo.msk.knee.contact_split import fluoroscopy_comparison
     from kneetribo.physics.load_split import split_medial_lateral
 
     with xr.open_dataset(nc) as ds:

@@ -19,7 +19,7 @@ and tabulates per cycle, on the 101 points of the cycle file:
 - pelvis residuals: the inverse-dynamics generalized forces of the pelvis (no residual
   actuators in the solve: what the model cannot explain), max |F| and |M| over the right
   stance (heel strike to toe-off of the right plate);
-- DM's fluoroscopy (:func:`kneetribo.msk.contact_split.fluoroscopy_comparison` on the solved
+- DM's fluoroscopy (:func:`kneetribo.msk.knee.contact_split.fluoroscopy_comparison` on the solved
   implant pose): RMS of AP, IE, VV (and flexion), with and without the mean offset, at the same
   % of the cycle. The fluoroscopy is one cycle of another gait session.
 
@@ -99,9 +99,9 @@ def right_stance(trial: str, cycle) -> dict:
 def analyse_cycle(nc: Path, out: Path, trial: str) -> dict:
     import xarray as xr
 
-    from kneetribo.msk.contact_split import fluoroscopy_comparison
-    from kneetribo.msk.contact_step import load_contact_cycle
     from kneetribo.msk.gait_cycles import body_weight_n, stance_peaks
+    from kneetribo.msk.knee.contact_split import fluoroscopy_comparison
+    from kneetribo.msk.knee.contact_step import load_contact_cycle
 
     with xr.open_dataset(nc) as ds:
         ds = ds.load()

@@ -93,7 +93,7 @@ class KneeReactionCycle:
     contact_velocity_m_per_s : dict of str to numpy.ndarray, optional
         Per compartment ``(n, 2)``: the femoral and tibial surface velocities from the
         centre-of-pressure paths of the contact (``u_fem``, ``u_tib``, positive anterior;
-        :func:`kneetribo.msk.contact_paths.contact_velocities`) [m/s]; stage 2 uses them
+        :func:`kneetribo.msk.knee.contact_paths.contact_velocities`) [m/s]; stage 2 uses them
         instead of the single-circle rolling model.
     contact_cop_ap_m : dict of str to numpy.ndarray, optional
         Per compartment the centre of pressure along the tibia's anterior axis from the

@@ -82,7 +82,7 @@ CONTACT_SECONDARY = (
 
 
 def _contact_split_variables() -> tuple[Variable, ...]:
-    """Stage-1 cycle variables of the contact split (kneetribo.msk.contact_step)."""
+    """Stage-1 cycle variables of the contact split (kneetribo.msk.knee.contact_step)."""
     out = []
     for c in ("medial", "lateral", "total"):
         out.append(Variable(
@@ -136,7 +136,7 @@ def _contact_split_variables() -> tuple[Variable, ...]:
         *(Variable(f"contact_{w}_{c}_m_per_s", "m s-1", f"{c} {what} surface velocity "
                    "from the contact path",
                    f"{what} surface velocity of the {c} compartment from the centre-of-"
-                   "pressure paths, positive anterior (kneetribo.msk.contact_paths)")
+                   "pressure paths, positive anterior (kneetribo.msk.knee.contact_paths)")
           for c in ("medial", "lateral")
           for w, what in (("u_fem", "femoral"), ("u_tib", "tibial"))),
         Variable("contact_cop_ap_m", "m", "centre of pressure, anterior",

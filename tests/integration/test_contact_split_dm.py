@@ -4,7 +4,7 @@ Three frames of DM's treadmill cycle 1 (stage 1 as in docs/msk.md: scaled Rajago
 optimisation, JointReaction of ``walker_knee_r`` on the tibia in the tibia frame; the values
 below are copied from ``DM_ngait_tmf_slow1_new_right_cycle1.nc``: the first force peak
 (27 %), mid-stance (36 %) and the second peak (54 %)) are placed on DM's knee at their
-flexion and the five secondary coordinates solved (``msk.contact_split``). Asserted:
+flexion and the five secondary coordinates solved (``msk.knee.contact_split``). Asserted:
 
 * every frame converges below the equilibrium tolerance (1 N, 0.1 N m, 50 µm / 0.1°);
 * the contact carries the applied axial load: the compressive contact force along the tibia
@@ -19,8 +19,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kneetribo.msk.contact_split import ReactionFrameMap, solve_contact_cycle
-from kneetribo.msk.knee_equilibrium import KneeEquilibrium, TibiaLoad
+from kneetribo.msk.knee.contact_split import ReactionFrameMap, solve_contact_cycle
+from kneetribo.msk.knee.equilibrium import KneeEquilibrium, TibiaLoad
 from kneetribo.pipeline import POSE_KEYS, KneeReactionCycle
 
 pytestmark = pytest.mark.slow

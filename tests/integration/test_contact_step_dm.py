@@ -106,10 +106,10 @@ def test_medial_share_and_stage3_friction_ratio(stage1):
 def test_muscle_coupled_frames_close_the_flexion_equation(stage1, shared_data, tmp_path):
     """The experimental muscle coupling on two stance frames of the same cycle: the knee's
     flexion equation closes, the hip and ankle equations are kept, and the muscles change."""
-    from kneetribo.msk.contact_split import ReactionFrameMap
-    from kneetribo.msk.force_dependent_knee import MuscleCycle, solve_force_dependent_cycle
-    from kneetribo.msk.knee_equilibrium import KneeEquilibrium
-    from kneetribo.msk.muscle_levers import MuscleLeverEvaluator
+    from kneetribo.msk.knee.contact_split import ReactionFrameMap
+    from kneetribo.msk.knee.equilibrium import KneeEquilibrium
+    from kneetribo.msk.knee.force_dependent_knee import MuscleCycle, solve_force_dependent_cycle
+    from kneetribo.msk.knee.muscle_levers import MuscleLeverEvaluator
     from kneetribo.pipeline import KneeReactionCycle
 
     out, summary = stage1

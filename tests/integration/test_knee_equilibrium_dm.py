@@ -31,8 +31,8 @@ import time
 import numpy as np
 import pytest
 
-from kneetribo.msk.knee_equilibrium import KneeEquilibrium, TibiaLoad, _transform
-from kneetribo.msk.knee_generalized_forces import wrench_generalized_forces
+from kneetribo.msk.knee.equilibrium import KneeEquilibrium, TibiaLoad, _transform
+from kneetribo.msk.knee.generalized_forces import wrench_generalized_forces
 
 pytestmark = pytest.mark.slow
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kneetribo.msk.knee_model import (
+from kneetribo.msk.knee.model import (
     LigamentPathEvaluator,
     OsimModelError,
     load_stripped_model,

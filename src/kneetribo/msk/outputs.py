@@ -49,7 +49,7 @@ class MskResult:
     #: Frames first left unsolved by the optimiser and solved by the retry [s].
     so_retried_times_s: list[float] = field(default_factory=list)
     #: ``"free-body"`` (stage 2 splits the reaction) or ``"contact"`` (the cycle files carry
-    #: the contact split on DM's implant knee, :mod:`kneetribo.msk.contact_step`).
+    #: the contact split on DM's implant knee, :mod:`kneetribo.msk.knee.contact_step`).
     knee_split: str = "free-body"
     #: With the contact split: per cycle file its frames, converged count, the frames that
     #: did not converge with their reasons, time; and which knee was used.

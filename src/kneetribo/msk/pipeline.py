@@ -32,7 +32,7 @@ Steps (each a function with typed inputs and outputs, each cached by
 6. :func:`~kneetribo.msk.knee_pose.knee_pose_table` and
    :func:`~kneetribo.msk.outputs.write_outputs` (per-cycle files, figure, summary);
 7. with ``settings.knee_model == "force-dependent"``,
-   :func:`~kneetribo.msk.contact_step.run_contact_step` per cycle (``contact``: muscles and
+   :func:`~kneetribo.msk.knee.contact_step.run_contact_step` per cycle (``contact``: muscles and
    DM's implant knee solved together per frame, written into the cycle files).
 
 :func:`run_msk` runs them all; :func:`run_grf_prediction` stops after step 4 (ground
@@ -65,7 +65,6 @@ from kneetribo.errors import InputError
 from kneetribo.io.sto import read_sto
 from kneetribo.msk import opensim_tools as ot
 from kneetribo.msk.cache import StepCache, StepResult
-from kneetribo.msk.contact_step import MuscleInputs
 from kneetribo.msk.ground_reactions import PlateData, predict_plates, prepare_loads, read_plates
 from kneetribo.msk.inputs import (
     GroundReactions,
@@ -77,6 +76,7 @@ from kneetribo.msk.inputs import (
 from kneetribo.msk.inverse_dynamics import dynamics_inputs, run_inverse_dynamics
 from kneetribo.msk.inverse_kinematics import IkResult, run_inverse_kinematics
 from kneetribo.msk.joint_reaction import run_joint_reaction
+from kneetribo.msk.knee.contact_step import MuscleInputs
 from kneetribo.msk.knee_pose import knee_pose_table
 from kneetribo.msk.markers import clean_markers, tracked_markers
 from kneetribo.msk.outputs import MskResult, StageOneTables, write_outputs, write_summary
@@ -199,7 +199,7 @@ def _contact_split(
     muscles: MuscleInputs,
 ) -> None:
     """Step ``contact`` for every cycle file (DM's implant knee), written into the files."""
-    from kneetribo.msk.contact_step import (
+    from kneetribo.msk.knee.contact_step import (
         add_contact_to_cycle_file,
         contact_summary,
         knee_note,
@@ -293,7 +293,7 @@ def run_msk(
         raise TypeError(f"ground must be MeasuredGrf or PredictedGrf, got {type(ground)}")
     kinematics = run_kinematics(trial, plates, cache=cache, settings=settings, log=log)
     if settings.knee_model == "force-dependent":
-        from kneetribo.msk.contact_step import check_implant_knee
+        from kneetribo.msk.knee.contact_step import check_implant_knee
 
         check_implant_knee(kinematics.model, settings)  # before the long steps
     if plates is None:

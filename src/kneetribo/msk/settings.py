@@ -9,7 +9,7 @@ from kneetribo.errors import InputError
 SIDES = {"right": "r", "left": "l"}
 #: Medial/lateral split of the knee reaction: over the implant's condyle spacing in stage 2
 #: (``"free-body"``), or from DM's implant contact in stage 1 (``"contact"``,
-#: :mod:`kneetribo.msk.contact_step`).
+#: :mod:`kneetribo.msk.knee.contact_step`).
 KNEE_MODELS = ("force-dependent", "free-body")
 
 
@@ -87,14 +87,14 @@ class MskSettings:
         ``"force-dependent"`` (default): after the joint reaction of the 1-DOF knee, every
         frame of a cycle is solved again on DM's implant knee (ligaments and
         elastic-foundation contact of the implant meshes): the five secondary coordinates
-        from force equilibrium under the frame's load (:mod:`kneetribo.msk.contact_step`);
+        from force equilibrium under the frame's load (:mod:`kneetribo.msk.knee.contact_step`);
         the cycle files then carry per-compartment contact forces, centres of pressure and
         contact-path velocities, which stage 2 uses. Any subject gets DM's implant knee (the
         paper placed the same implant in every subject). ``"free-body"``: the 1-DOF knee's
         reaction, split by stage 2 over the condyle spacing.
     knee_muscle_coupling : bool
         With the force-dependent knee, also re-recruit the muscles with the implant's
-        knee-flexion equation (:mod:`kneetribo.msk.force_dependent_knee`; experimental, off
+        knee-flexion equation (:mod:`kneetribo.msk.knee.force_dependent_knee`; experimental, off
         by default: on DM's implant grafted onto the 1-DOF model it raises the
         loading-response peak of the overground trials from 4.1 to 5.3 BW,
         docs/knee_model.md). ``False`` keeps the static-optimisation muscle forces.

@@ -65,7 +65,7 @@ def _data_root_for(model: Path) -> Path:
     root = model.resolve().parents[2]
     if (root / "grand-challenge-dm" / "implant").is_dir():
         return root
-    from kneetribo.msk.contact_step import dm_data_dir
+    from kneetribo.msk.knee.contact_step import dm_data_dir
 
     return dm_data_dir()
 
@@ -103,9 +103,9 @@ def _place_markers(folder: Path, *, model: Path, markers, marker_file: Path, sta
 
 def _solve_cycle_step(folder: Path, *, models, motion, id_table, cycle, settings: MskSettings,
                       data_root: Path, dm_path: Path, progress) -> dict:
+    from kneetribo.msk.knee.equilibrium import TIBIOFEMORAL_SECONDARY
     from kneetribo.msk.knee.implant_knee import ImplantKnee
     from kneetribo.msk.knee.subject_model import _split_cycle, frame_inputs, solve_cycle
-    from kneetribo.msk.knee_equilibrium import TIBIOFEMORAL_SECONDARY
     from kneetribo.solvers.muscle_knee import RECRUITMENT_PRESETS, MuscleKneeSettings
 
     knee = ImplantKnee.from_dm(data_root, folder, model=models.ligaments, dm_path=dm_path)
@@ -133,7 +133,7 @@ def _solve_cycle_step(folder: Path, *, models, motion, id_table, cycle, settings
 
 
 def _cycle_variables(split, frames: dict, settings: MskSettings, bw: float) -> dict:
-    from kneetribo.msk.contact_step import contact_variables
+    from kneetribo.msk.knee.contact_step import contact_variables
     from kneetribo.msk.knee.subject_model import ligament_groups
 
     dims = ("percent",)
@@ -203,7 +203,7 @@ def run_subject_model_msk(
         Missing files, plates not covering the cycles, no complete cycle, trial markers the
         model lacks, an unknown recruitment preset.
     """
-    from kneetribo.msk.contact_step import load_contact_cycle
+    from kneetribo.msk.knee.contact_step import load_contact_cycle
     from kneetribo.msk.knee.subject_model import prepare_models
     from kneetribo.msk.outputs import write_cycle_files
 

@@ -20,7 +20,7 @@ def plot_knee_equilibrium_sweep(sweep, path: str | Path, title: str | None = Non
 
     Parameters
     ----------
-    sweep : kneetribo.msk.knee_sweep.EquilibriumSweep
+    sweep : kneetribo.msk.knee.sweep.EquilibriumSweep
     path : str or pathlib.Path
         Output PNG (written atomically).
     title : str, optional

@@ -14,7 +14,7 @@ def plot_ligament_strain_sweep(sweep, path: str | Path, title: str | None = None
 
     Parameters
     ----------
-    sweep : kneetribo.msk.knee_model.FlexionSweep
+    sweep : kneetribo.msk.knee.model.FlexionSweep
         Result of :meth:`LigamentPathEvaluator.flexion_sweep`.
     path : str or pathlib.Path
         Output PNG.

@@ -1,6 +1,6 @@
 """Levenberg-Marquardt root of a residual in physical units (generic; no OpenSim, no msk).
 
-The equilibrium of the secondary knee coordinates (:mod:`kneetribo.msk.knee_equilibrium`)
+The equilibrium of the secondary knee coordinates (:mod:`kneetribo.msk.knee.equilibrium`)
 is the root of a residual ``R(q)`` of generalized forces: N for the translations, N m for the
 rotations. This module solves ``R(q) = 0`` for any ``evaluate(q)`` that returns an object with
 ``residual`` and ``jacobian`` (an approximation of ``dR/dq``).
@@ -378,7 +378,7 @@ def solve_equilibrium(
     ----------
     evaluate : callable
         ``q -> evaluation`` with ``residual`` and ``jacobian`` (e.g. the knee's
-        :class:`~kneetribo.msk.knee_generalized_forces.Evaluation`).
+        :class:`~kneetribo.msk.knee.generalized_forces.Evaluation`).
     q0 : array_like
         Start.
     rotational : array_like of bool

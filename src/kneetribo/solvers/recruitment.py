@@ -1,6 +1,6 @@
 """Muscle recruitment with the polynomial criterion, as a change from a given solution.
 
-The force-dependent knee (:mod:`kneetribo.msk.force_dependent_knee`) re-recruits the muscles
+The force-dependent knee (:mod:`kneetribo.msk.knee.force_dependent_knee`) re-recruits the muscles
 of one leg in every gait frame: static optimisation (OpenSim's, on the 1-DOF knee) gave forces
 ``F0``; the implant knee's ligaments and contact add a flexion moment that the muscles must
 balance as well. The problem solved here is

@@ -268,7 +268,7 @@ class MskConfig(_Strict):
     reserve_optimal_force_nm: float = _msk_default("reserve_optimal_force_nm", gt=0)
     residual_optimal_force_n: float = _msk_default("residual_optimal_force_n", gt=0)
     #: "force-dependent" (muscles and DM's implant knee solved together per frame,
-    #: kneetribo.msk.force_dependent_knee) or "free-body" (stage 2 splits the 1-DOF reaction
+    #: kneetribo.msk.knee.force_dependent_knee) or "free-body" (stage 2 splits the 1-DOF reaction
     #: over the condyle spacing).
     knee_model: Literal["force-dependent", "free-body"] = _msk_default("knee_model")
     #: false: the force-dependent knee keeps the static-optimisation muscle forces.

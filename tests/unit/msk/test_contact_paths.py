@@ -1,4 +1,4 @@
-"""Surface velocities from the CoP paths of a contact cycle (``msk.contact_paths``; synthetic
+"""Surface velocities from the CoP paths of a contact cycle (``msk.knee.contact_paths``; synthetic
 rolling and spinning, no OpenSim)."""
 
 from __future__ import annotations
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from kneetribo.msk.contact_paths import contact_velocities
-from kneetribo.msk.contact_split import ContactSplitCycle
+from kneetribo.msk.knee.contact_paths import contact_velocities
+from kneetribo.msk.knee.contact_split import ContactSplitCycle
 
 
 def _synthetic_cycle(theta, x_c, radius, n_per_cycle):

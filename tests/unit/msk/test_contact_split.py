@@ -1,4 +1,4 @@
-"""Frame map and angle decomposition of ``msk.contact_split`` (synthetic, no OpenSim; the
+"""Frame map and angle decomposition of ``msk.knee.contact_split`` (synthetic, no OpenSim; the
 CoP-path velocities in ``test_contact_paths.py``)."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from kneetribo.errors import InputError
-from kneetribo.msk.contact_split import (
+from kneetribo.msk.knee.contact_split import (
     ReactionFrameMap,
     body_fixed_xyz_angles,
     remove_axis_component,

@@ -1,4 +1,4 @@
-"""The contact split as a stage-1 option (kneetribo.msk.contact_step) without OpenSim:
+"""The contact split as a stage-1 option (kneetribo.msk.knee.contact_step) without OpenSim:
 settings and study key, the cycle-file variables, and stage 2 taking the contact loads."""
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import xarray as xr
 from pydantic import ValidationError
 
 from kneetribo.errors import InputError
-from kneetribo.msk.contact_split import ContactSplitCycle
-from kneetribo.msk.contact_step import (
+from kneetribo.msk.knee.contact_split import ContactSplitCycle
+from kneetribo.msk.knee.contact_step import (
     ContactStep,
     add_contact_to_cycle_file,
     contact_summary,
@@ -155,7 +155,7 @@ def test_stage2_takes_the_contact_loads_from_the_cycle_file(tmp_path):
     np.testing.assert_allclose(inputs.lateral.load_N, 500.0)
     np.testing.assert_allclose(inputs.knee_force_total_N, np.hypot(10.0, 1500.0) + 500.0)
     # the velocities come from the contact's CoP paths (written by the contact step)
-    from kneetribo.msk.contact_paths import contact_velocities
+    from kneetribo.msk.knee.contact_paths import contact_velocities
 
     assert "contact-path velocities" in inputs.source
     assert np.abs(inputs.medial.u_fem_m_per_s).max() > 1e-3
@@ -206,7 +206,7 @@ def test_muscle_coupling_variables_and_open_flexion_frames_are_listed(tmp_path):
 
 
 def test_a_model_without_the_1dof_knee_is_refused_in_one_line(tmp_path):
-    from kneetribo.msk.contact_step import check_implant_knee
+    from kneetribo.msk.knee.contact_step import check_implant_knee
 
     model = tmp_path / "gait2392.osim"
     model.write_text('<OpenSimDocument><Model name="m"><JointSet><objects>'
@@ -218,7 +218,7 @@ def test_a_model_without_the_1dof_knee_is_refused_in_one_line(tmp_path):
 
 
 def test_contact_force_peaks_in_body_weights():
-    from kneetribo.msk.contact_step import contact_force_peaks
+    from kneetribo.msk.knee.contact_step import contact_force_peaks
 
     split = _split()
     n = len(split.time_s)

@@ -13,13 +13,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from kneetribo.msk.contact_split import ReactionFrameMap
-from kneetribo.msk.force_dependent_knee import (
+from kneetribo.msk.knee.contact_split import ReactionFrameMap
+from kneetribo.msk.knee.force_dependent_knee import (
     FdkSettings,
     MuscleCycle,
     solve_force_dependent_cycle,
 )
-from kneetribo.msk.muscle_levers import MuscleLevers
+from kneetribo.msk.knee.muscle_levers import MuscleLevers
 from kneetribo.solvers.recruitment import recruit_muscles
 
 N = 5

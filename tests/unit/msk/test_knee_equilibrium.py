@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from kneetribo.msk.knee_generalized_forces import (
+from kneetribo.msk.knee.generalized_forces import (
     Evaluation,
     contact_generalized_stiffness,
     foundation_energy_J,

@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kneetribo.msk.knee_equilibrium import (
+from kneetribo.msk.knee.equilibrium import (
     DM_FEMUR_MESH,
     DM_INSERT_MESH,
     PATELLOFEMORAL_SECONDARY,
@@ -49,7 +49,7 @@ from kneetribo.msk.knee_equilibrium import (
     TIBIOFEMORAL_SECONDARY,
     ContactPair,
 )
-from kneetribo.msk.knee_generalized_forces import (
+from kneetribo.msk.knee.generalized_forces import (
     EquilibriumError,
     relative_pose,
     twist_central_difference,
@@ -161,8 +161,8 @@ class ImplantKnee:
     ----------
     model_path : path-like
         A copy of the model OpenSim 4.6 loads with its ligaments
-        (:func:`kneetribo.msk.knee_model.write_stripped_model`, ``keep_ligaments=True``).
-    definition : kneetribo.msk.osim_reader.OsimModelDefinition
+        (:func:`kneetribo.msk.knee.model.write_stripped_model`, ``keep_ligaments=True``).
+    definition : kneetribo.msk.knee.osim_reader.OsimModelDefinition
     pairs : sequence of ContactPair
         The contacts (the first is the tibiofemoral one, whose loads are split into
         compartments).
@@ -239,7 +239,7 @@ class ImplantKnee:
         ``workdir``); ``dm_path`` the model file read (default DM.osim of ``data_dir``).
         """
         from kneetribo.io.contact_mesh import read_contact_mesh
-        from kneetribo.msk.knee_model import read_osim_model, write_stripped_model
+        from kneetribo.msk.knee.model import read_osim_model, write_stripped_model
         from kneetribo.physics.foundation_layer import lumped_layer
 
         data_dir = Path(data_dir)

@@ -39,7 +39,7 @@ import numpy as np
 
 from kneetribo.io.sto import read_sto
 from kneetribo.msk.cache import StepCache
-from kneetribo.msk.contact_split import ContactSplitCycle
+from kneetribo.msk.knee.contact_split import ContactSplitCycle
 from kneetribo.msk.knee.implant_knee import DM_SECONDARY, ImplantKnee
 from kneetribo.solvers.muscle_knee import (
     RECRUITMENT_PRESETS,
@@ -129,7 +129,7 @@ def _drop_display_meshes(path: Path) -> None:
 def write_models(folder: Path, *, dm_path: Path, data_dir: Path,
                  progress: Callable[[str], None]) -> dict:
     """The ``dmmodel`` step: ligament, ID and IK copies of DM.osim (see the module)."""
-    from kneetribo.msk.knee_model import write_stripped_model
+    from kneetribo.msk.knee.model import write_stripped_model
 
     lig = write_stripped_model(dm_path, folder, keep_ligaments=True, name="dm_ligaments.osim")
     write_stripped_model(dm_path, folder, keep_ligaments=False, name="dm_id.osim")

@@ -10,11 +10,11 @@ the given loads balance::
 This module is the OpenSim side: DM's knee (:class:`KneeEquilibrium`: its ligament paths,
 the implant contact pair placed by the OpenSim frame transforms, :class:`TibiaLoad`). The
 generalized forces and their Jacobian are described and computed in
-:mod:`kneetribo.msk.knee_generalized_forces`; the root is found by the generic
+:mod:`kneetribo.msk.knee.generalized_forces`; the root is found by the generic
 Levenberg-Marquardt solver of :mod:`kneetribo.solvers.equilibrium` (stop test in the units of
 the tolerance: 1 N, 0.1 N m, and the Newton estimate of the remaining kinematic error below
 50 µm and 0.1°; a frame that does not converge is reported with its reason, never silently);
-sweeps along a primary coordinate are in :mod:`kneetribo.msk.knee_sweep`.
+sweeps along a primary coordinate are in :mod:`kneetribo.msk.knee.sweep`.
 
 References
 ----------
@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kneetribo.msk.knee_generalized_forces import (
+from kneetribo.msk.knee.generalized_forces import (
     EquilibriumError,
     Evaluation,
     contact_generalized_stiffness,
@@ -51,7 +51,7 @@ from kneetribo.msk.knee_generalized_forces import (
     twist_central_difference,
     wrench_generalized_forces,
 )
-from kneetribo.msk.knee_sweep import EquilibriumSweep, solve_sweep
+from kneetribo.msk.knee.sweep import EquilibriumSweep, solve_sweep
 from kneetribo.physics.elastic_foundation import (
     ContactMesh,
     compartment_masks,
@@ -178,8 +178,8 @@ class KneeEquilibrium:
     ----------
     model_path : str or pathlib.Path
         A loadable copy of the model with its ligaments
-        (:func:`~kneetribo.msk.knee_model.write_stripped_model` with ``keep_ligaments=True``).
-    definition : kneetribo.msk.knee_model.OsimModelDefinition
+        (:func:`~kneetribo.msk.knee.model.write_stripped_model` with ``keep_ligaments=True``).
+    definition : kneetribo.msk.knee.model.OsimModelDefinition
         The model's definition (ligament parameters, coordinate defaults, springs).
     contact : ContactPair
         The articular contact (DM: insert on ``tibia_implant``, femoral component on
@@ -266,7 +266,7 @@ class KneeEquilibrium:
         mechanism, whose tendon force in a passive knee is the passive quadriceps force.
         """
         from kneetribo.io.contact_mesh import read_contact_mesh
-        from kneetribo.msk.knee_model import read_osim_model, write_stripped_model
+        from kneetribo.msk.knee.model import read_osim_model, write_stripped_model
 
         data_dir = Path(data_dir)
         dm_path = data_dir / "grand-challenge-dm" / "model" / "DM.osim"
@@ -495,7 +495,7 @@ class KneeEquilibrium:
               load: TibiaLoad | None = None, external=None, extrapolate: bool = True,
               max_increment: float = float(np.radians(10.0))) -> EquilibriumSweep:
         """Solve frame after frame along one primary coordinate
-        (:func:`kneetribo.msk.knee_sweep.solve_sweep`: warm starts, continuation over
+        (:func:`kneetribo.msk.knee.sweep.solve_sweep`: warm starts, continuation over
         increments above ``max_increment``, one retry of a non-converged frame)."""
         return solve_sweep(self, coordinate, values, primary=primary, load=load,
                            external=external, extrapolate=extrapolate,

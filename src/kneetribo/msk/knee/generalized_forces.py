@@ -1,7 +1,7 @@
 """Generalized forces of ligaments, contact and loads on the knee's coordinates (no OpenSim).
 
 The equilibrium residual of the secondary knee coordinates
-(:mod:`kneetribo.msk.knee_equilibrium`) is a sum of generalized forces (virtual work, all
+(:mod:`kneetribo.msk.knee.equilibrium`) is a sum of generalized forces (virtual work, all
 conservative except the follower load):
 
 - ligaments: ``tau_lig,k = -sum_i F_i dl_i/dq_k`` (``= -dU_lig/dq_k``) with OpenSim's wrapped

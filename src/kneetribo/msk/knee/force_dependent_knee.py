@@ -4,20 +4,20 @@ Stage 1 first runs the whole-body chain on the subject's scaled model with a 1-D
 (inverse kinematics, inverse dynamics, static optimisation, joint reaction). For every frame
 of a cycle this module then solves the muscle forces and DM's five secondary tibiofemoral
 coordinates *together*, on DM's implant knee (ligaments and elastic-foundation contact,
-:class:`~kneetribo.msk.knee_equilibrium.KneeEquilibrium`), by an outer fixed-point iteration
+:class:`~kneetribo.msk.knee.equilibrium.KneeEquilibrium`), by an outer fixed-point iteration
 in the manner of AnyBody's force-dependent kinematics (Andersen et al. 2017) and COMAK
 (Smith et al. 2018):
 
 1. secondary equilibrium of ligaments + contact under the load the rest of the body puts on
    the tibia: minus the 1-DOF joint reaction ``JR`` placed on DM's tibia
-   (:class:`~kneetribo.msk.contact_split.ReactionFrameMap`, its flexion couple removed) plus
+   (:class:`~kneetribo.msk.knee.contact_split.ReactionFrameMap`, its flexion couple removed) plus
    the change of the muscles' pull on the leg below the knee, ``Σ ΔF_i w_i`` (``w_i`` the
    force and moment of one newton of muscle ``i`` on tibia + foot,
-   :class:`~kneetribo.msk.muscle_levers.MuscleLevers`): the knee reaction of the 1-DOF
+   :class:`~kneetribo.msk.knee.muscle_levers.MuscleLevers`): the knee reaction of the 1-DOF
    model with the muscle forces ``F0 + ΔF`` is ``JR - Σ ΔF_i w_i``;
 2. the knee-flexion moment that is left unbalanced about DM's flexion axis at that pose,
    ``τ_p``: the generalized force on ``knee_flex_r`` of ligaments, contact and that load
-   (:meth:`~kneetribo.msk.knee_equilibrium.KneeEquilibrium.primary_generalized_forces`;
+   (:meth:`~kneetribo.msk.knee.equilibrium.KneeEquilibrium.primary_generalized_forces`;
    the load's forces act at the 1-DOF knee centre, its couples without their flexion
    component, which the muscles' moment arms ``r_i`` about the 1-DOF knee already carry).
    In the 1-DOF model the knee reaction has no moment about its own axis; on DM's implant the
@@ -59,7 +59,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from kneetribo.io.sto import read_sto
-from kneetribo.msk.contact_split import (
+from kneetribo.msk.knee.contact_split import (
     DM_FLEXION_COORDINATE,
     DM_TIBIA_FRAME,
     ContactSplitCycle,
@@ -70,7 +70,7 @@ from kneetribo.msk.contact_split import (
     _retry_from_default,
     remove_axis_component,
 )
-from kneetribo.msk.knee_equilibrium import KneeEquilibrium, TibiaLoad
+from kneetribo.msk.knee.equilibrium import KneeEquilibrium, TibiaLoad
 from kneetribo.solvers.recruitment import recruit_muscles
 
 
@@ -226,7 +226,7 @@ def solve_force_dependent_cycle(
         DM's knee (:meth:`KneeEquilibrium.from_dm`).
     reaction : kneetribo.pipeline.KneeReactionCycle
         The stage-1 cycle: the 1-DOF knee's joint reaction (femur on tibia) and pose.
-    levers : kneetribo.msk.muscle_levers.MuscleLeverEvaluator
+    levers : kneetribo.msk.knee.muscle_levers.MuscleLeverEvaluator
         Moment arms and loads below the knee on the stage-1 model along its IK motion.
     so : MuscleCycle
         Static-optimisation forces and capacities at the cycle's frames (``levers.muscles``).

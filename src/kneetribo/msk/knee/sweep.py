@@ -3,7 +3,7 @@
 Frame after frame, each warm-started from the previous solution (linear extrapolation of the
 two previous ones), large increments reached through intermediate solves (continuation), a
 non-converged frame retried once without extrapolation: :func:`solve_sweep`, also as
-:meth:`kneetribo.msk.knee_equilibrium.KneeEquilibrium.sweep`.
+:meth:`kneetribo.msk.knee.equilibrium.KneeEquilibrium.sweep`.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from kneetribo.msk.knee_equilibrium import EquilibriumResult, KneeEquilibrium, TibiaLoad
+    from kneetribo.msk.knee.equilibrium import EquilibriumResult, KneeEquilibrium, TibiaLoad
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,7 @@
 Bodies, joints (with coordinates and SpatialTransform axes), muscles, ligament bundles
 (``Blankevoort1991Ligament``), wrap objects, contact meshes and forces
 (``Smith2018ContactMesh``, ``Smith2018ArticularContactForce``). Read by
-:func:`kneetribo.msk.osim_reader.read_osim_model`; see :mod:`kneetribo.msk.knee_model`.
+:func:`kneetribo.msk.knee.osim_reader.read_osim_model`; see :mod:`kneetribo.msk.knee.model`.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Muscle moment arms and loads below the knee of a stage-1 model, frame by frame (OpenSim).
 
-The force-dependent knee (:mod:`kneetribo.msk.force_dependent_knee`) needs, for every muscle
+The force-dependent knee (:mod:`kneetribo.msk.knee.force_dependent_knee`) needs, for every muscle
 of the leg in a gait frame,
 
 - its moment arms about the leg's coordinates (hip, knee, ankle, subtalar, mtp), from
@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from kneetribo.io.sto import read_sto
-from kneetribo.msk.knee_generalized_forces import path_wrench_on_bodies
-from kneetribo.msk.knee_model import current_path_points
+from kneetribo.msk.knee.generalized_forces import path_wrench_on_bodies
+from kneetribo.msk.knee.model import current_path_points
 
 #: Leg coordinates whose equations the muscles must keep balanced (suffix ``_r``/``_l``).
 LEG_COORDINATES = ("hip_flexion", "hip_adduction", "hip_rotation", "knee_angle", "ankle_angle",

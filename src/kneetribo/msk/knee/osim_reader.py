@@ -1,6 +1,6 @@
 """Read an OpenSim(-JAM) model's XML (e.g. DM.osim) without OpenSim, into
-:mod:`kneetribo.msk.osim_model` definitions; a missing required element raises
-:class:`~kneetribo.msk.osim_model.OsimModelError` naming it.
+:mod:`kneetribo.msk.knee.osim_model` definitions; a missing required element raises
+:class:`~kneetribo.msk.knee.osim_model.OsimModelError` naming it.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from pathlib import Path
 
-from kneetribo.msk.osim_model import (
+from kneetribo.msk.knee.osim_model import (
     JOINT_CLASSES,
     LIGAMENT_CLASS,
     MUSCLE_CLASSES,

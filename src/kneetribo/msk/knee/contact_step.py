@@ -2,14 +2,14 @@
 
 With ``MskSettings.knee_model = "force-dependent"`` the pipeline runs, after the per-cycle
 files are written, on every cycle:
-:func:`~kneetribo.msk.force_dependent_knee.solve_force_dependent_cycle` (muscle recruitment
+:func:`~kneetribo.msk.knee.force_dependent_knee.solve_force_dependent_cycle` (muscle recruitment
 and DM's secondary knee equilibrium together, per frame) or, with
-``knee_muscle_coupling = False``, :func:`~kneetribo.msk.contact_split.solve_contact_cycle`
+``knee_muscle_coupling = False``, :func:`~kneetribo.msk.knee.contact_split.solve_contact_cycle`
 (the 1-DOF reaction placed on the implant, muscles as the static optimisation left them).
 The cycle's knee reaction (femur on tibia, the 101 points of the cycle file) is placed on
-DM's implant knee (:meth:`~kneetribo.msk.knee_equilibrium.KneeEquilibrium.from_dm`: DM.osim's
+DM's implant knee (:meth:`~kneetribo.msk.knee.equilibrium.KneeEquilibrium.from_dm`: DM.osim's
 ligaments, the elastic-foundation contact of the implant meshes) at the point
-:meth:`~kneetribo.msk.contact_split.ReactionFrameMap.from_scaled_model` reads from the
+:meth:`~kneetribo.msk.knee.contact_split.ReactionFrameMap.from_scaled_model` reads from the
 scaled model. **Every subject gets DM's implant knee** (the only one in the data).
 
 Each cycle is a cached step (``contact-<hash>``: the reaction, the pose, the scaled model,
@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from kneetribo.msk.cache import StepCache, StepResult
-from kneetribo.msk.contact_split import ContactSplitCycle
+from kneetribo.msk.knee.contact_split import ContactSplitCycle
 from kneetribo.msk.settings import MskSettings
 
 #: DM's files the contact step reads, under the data root.
@@ -133,7 +133,7 @@ def check_implant_knee(model, settings: MskSettings) -> None:
     Rajagopal family (its joint reaction and child frame) and DM's implant knee (DM.osim and
     the implant contact meshes under the data root)."""
     from kneetribo.errors import InputError
-    from kneetribo.msk.contact_split import ReactionFrameMap
+    from kneetribo.msk.knee.contact_split import ReactionFrameMap
 
     joint = f"walker_knee_{settings.suffix}"
     try:
@@ -197,8 +197,8 @@ def _frame_progress(progress, start: float):
 
 def _solve(folder: Path, *, cycle_file: Path, model: Path, settings: MskSettings,
            data_dir: Path, muscles: MuscleInputs | None, progress=None) -> dict:
-    from kneetribo.msk.contact_split import ReactionFrameMap, solve_contact_cycle
-    from kneetribo.msk.knee_equilibrium import KneeEquilibrium
+    from kneetribo.msk.knee.contact_split import ReactionFrameMap, solve_contact_cycle
+    from kneetribo.msk.knee.equilibrium import KneeEquilibrium
     from kneetribo.pipeline import KneeReactionCycle
 
     reaction = KneeReactionCycle.from_msk_netcdf(cycle_file)
@@ -207,12 +207,12 @@ def _solve(folder: Path, *, cycle_file: Path, model: Path, settings: MskSettings
         model, joint=f"walker_knee_{settings.suffix}", side=settings.side)
     extra = {}
     if settings.knee_muscle_coupling:
-        from kneetribo.msk.force_dependent_knee import (
+        from kneetribo.msk.knee.force_dependent_knee import (
             FdkSettings,
             MuscleCycle,
             solve_force_dependent_cycle,
         )
-        from kneetribo.msk.muscle_levers import MuscleLeverEvaluator
+        from kneetribo.msk.knee.muscle_levers import MuscleLeverEvaluator
 
         if muscles is None:
             raise ValueError("the muscle-coupled knee needs the IK motion and the static "
@@ -290,7 +290,7 @@ def contact_variables(split: ContactSplitCycle, muscles: dict | None = None, *,
     (with ``muscles``, the arrays of ``muscles.npz``, the muscle-coupling ones too). The
     surface velocities from the CoP paths are low-passed at ``cutoff_hz`` (stage 1's
     ``lowpass_hz``) as a periodic cycle."""
-    from kneetribo.msk.contact_paths import contact_velocities
+    from kneetribo.msk.knee.contact_paths import contact_velocities
     from kneetribo.variables import CONTACT_SECONDARY, attrs
 
     dims = ("percent",)

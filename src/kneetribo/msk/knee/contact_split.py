@@ -3,7 +3,7 @@
 For every frame of a stage-1 cycle the knee joint reaction (the force and moment *of the
 femur on the tibia*, tibia frame, about the knee centre: OpenSim's JointReaction of the 1-DOF
 ``walker_knee_r`` of the scaled Rajagopal model) is placed on DM's six-degree-of-freedom
-implant knee (:class:`~kneetribo.msk.knee_equilibrium.KneeEquilibrium`, DM.osim geometry) at
+implant knee (:class:`~kneetribo.msk.knee.equilibrium.KneeEquilibrium`, DM.osim geometry) at
 the cycle's knee flexion, and the five secondary coordinates (add/abduction, IE rotation, the
 three translations) are solved for equilibrium of ligaments, elastic-foundation contact and
 that load. The contact pressures then give each compartment's force vector, centre of
@@ -60,7 +60,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from kneetribo.errors import InputError
-from kneetribo.msk.knee_equilibrium import KneeEquilibrium, TibiaLoad
+from kneetribo.msk.knee.equilibrium import KneeEquilibrium, TibiaLoad
 
 #: DM's knee flexion axis: ``z`` of the parent frame of ``knee_r`` (femur_r_offset).
 DM_FLEXION_FRAME = "/jointset/knee_r/femur_r_offset"

@@ -33,8 +33,8 @@ load-dependent behavior of the tibiofemoral and patellofemoral joints during mov
 Seth, A. et al. (2018). OpenSim: simulating musculoskeletal dynamics and neuromuscular
 control to study human and animal movement. *PLoS Comput. Biol.* 14(7), e1006223.
 
-The definitions live in :mod:`kneetribo.msk.osim_model`, the XML reader in
-:mod:`kneetribo.msk.osim_reader`; this module re-exports :func:`read_osim_model` and
+The definitions live in :mod:`kneetribo.msk.knee.osim_model`, the XML reader in
+:mod:`kneetribo.msk.knee.osim_reader`; this module re-exports :func:`read_osim_model` and
 :class:`OsimModelError` for callers of the three layers.
 """
 
@@ -48,15 +48,15 @@ from pathlib import Path
 
 import numpy as np
 
-from kneetribo.msk.knee_generalized_forces import path_wrench_on_bodies
-from kneetribo.msk.osim_model import (
+from kneetribo.msk.knee.generalized_forces import path_wrench_on_bodies
+from kneetribo.msk.knee.osim_model import (
     JAM_CONTACT_CLASSES,
     LIGAMENT_CLASS,
     TIBIOFEMORAL_JOINT,
     OsimModelDefinition,
     OsimModelError,
 )
-from kneetribo.msk.osim_reader import read_osim_model
+from kneetribo.msk.knee.osim_reader import read_osim_model
 from kneetribo.physics.ligament import (
     blankevoort_force_N,
     ligament_strain,

@@ -1,8 +1,8 @@
 """Stage 2 from a solved contact cycle: surface velocities from the centre-of-pressure paths
 and the per-compartment inputs of the lubrication chain.
 
-The contact cycle is :class:`~kneetribo.msk.contact_split.ContactSplitCycle` (DM's implant
-knee under a stage-1 reaction, :func:`~kneetribo.msk.contact_split.solve_contact_cycle`).
+The contact cycle is :class:`~kneetribo.msk.knee.contact_split.ContactSplitCycle` (DM's implant
+knee under a stage-1 reaction, :func:`~kneetribo.msk.knee.contact_split.solve_contact_cycle`).
 :func:`contact_velocities` differentiates each compartment's CoP path over the insert and
 over the femoral component; :func:`contact_compartment_inputs` pairs those velocities (or the
 chain's kinematic ones) with the compartment loads from the contact.
@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from kneetribo.errors import InputError
-from kneetribo.msk.contact_split import COMPARTMENTS, ContactSplitCycle
+from kneetribo.msk.knee.contact_split import COMPARTMENTS, ContactSplitCycle
 
 
 def contact_velocities(result: ContactSplitCycle, cutoff_hz: float | None = 6.0):
