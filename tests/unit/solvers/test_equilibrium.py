@@ -1,7 +1,7 @@
 """The generic Levenberg-Marquardt equilibrium solver on small analytic residuals.
 
 The knee's own residual (ligaments + elastic-foundation contact) is exercised in
-``tests/unit/msk/test_knee_equilibrium.py`` (a block on a foundation, closed form) and on DM in
+``tests/unit/msk/knee/test_knee_equilibrium.py`` (a block on a foundation, closed form) and on DM in
 ``tests/integration/test_knee_equilibrium_dm.py``.
 """
 
