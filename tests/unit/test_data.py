@@ -258,7 +258,7 @@ def test_real_registry_entries_download_and_verify(shared_data, origin, cache_mo
 def test_registry_is_well_formed():
     text = (Path(data.__file__).parent / data.REGISTRY_RESOURCE).read_text(encoding="utf-8")
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
-    assert len(lines) == 54
+    assert len(lines) == 55
     paths = []
     for line in lines:
         path, digest, url = line.split()
@@ -303,11 +303,11 @@ def test_cli_where_and_fetch_with_env_var(shared_data, monkeypatch):
     runner = CliRunner()
     where = runner.invoke(cli, ["data", "where"])
     assert where.exit_code == 0, where.output
-    assert str(shared_data) in where.output and "54 of 54" in where.output
+    assert str(shared_data) in where.output and "55 of 55" in where.output
     fetched = runner.invoke(cli, ["data", "fetch", "--only", "grand-challenge-dm/"])
     assert fetched.exit_code == 0, fetched.output
     count = sum(p.startswith("grand-challenge-dm/") for p in data.load_registry())
-    assert count == 34 and f"{count} example data file(s) present" in fetched.output
+    assert count == 35 and f"{count} example data file(s) present" in fetched.output
 
 
 def test_cli_fetch_reports_input_errors(tmp_path, monkeypatch):

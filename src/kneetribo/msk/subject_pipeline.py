@@ -34,6 +34,9 @@ from kneetribo.msk.markers import clean_markers, tracked_markers
 from kneetribo.msk.settings import MskSettings
 from kneetribo.msk.trial import read_trial
 
+#: DM's implant meshes the solve reads (the data root's ``grand-challenge-dm/implant/``).
+IMPLANT_MESHES = ("tibial_insert_contact.stl", "femoral_component_contact.stl",
+                  "patellar_button_contact.stl")
 #: Version of the per-cycle solve's cached arrays (bump when the solve changes).
 SOLVE_VERSION = 1
 
@@ -65,8 +68,11 @@ def _data_root_for(model: Path) -> Path:
     root = model.resolve().parents[2]
     if (root / "grand-challenge-dm" / "implant").is_dir():
         return root
+    from kneetribo.data import example_file
     from kneetribo.msk.knee.contact_step import dm_data_dir
 
+    for mesh in IMPLANT_MESHES:  # fetched on first use where $KNEETRIBO_DATA is not set
+        example_file(f"grand-challenge-dm/implant/{mesh}")
     return dm_data_dir()
 
 
