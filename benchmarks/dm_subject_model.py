@@ -160,6 +160,32 @@ def analyse_cycle(nc: Path, out: Path, trial: str) -> dict:
     }
 
 
+def tribo_ratios(nc: Path) -> dict:
+    """Stages 2 and 3 on the cycle file with the example study's chain (the paper's
+    materials, lubricant, roughness; DM's implant from its STLs): per compartment the
+    largest total pressure and the solid-friction impulse, and the lateral/medial ratios the
+    paper's conclusions rest on (pressure, friction: 0.70-0.75 in the paper)."""
+    from kneetribo.pipeline import KneeReactionCycle, KneeTriboChain
+    from kneetribo.stages.implant import ImplantGeometry
+
+    implant = data_root() / "grand-challenge-dm" / "implant"
+    chain = KneeTriboChain(ImplantGeometry.from_stl(implant / "femoral_component_contact.stl",
+                                                   implant / "tibial_insert_contact.stl"))
+    result = chain.run_cycle(KneeReactionCycle.from_msk_netcdf(nc))
+    out = {}
+    for c, r in result.tribo.items():
+        s = r.solution.summary
+        out[c] = {"max_pressure_MPa": float(np.max(s.max_total_pressure_Pa)) / 1e6,
+                  "min_lambda": float(np.nanmin(s.min_film_thickness_m)) / 1.95e-6,
+                  "friction_impulse_N_s": float(r.solid_friction_impulse_N_s),
+                  "completed": bool(r.solution.completed)}
+    out["lateral_to_medial_pressure"] = (out["lateral"]["max_pressure_MPa"]
+                                         / out["medial"]["max_pressure_MPa"])
+    out["lateral_to_medial_friction"] = (out["lateral"]["friction_impulse_N_s"]
+                                         / out["medial"]["friction_impulse_N_s"])
+    return out
+
+
 def _pelvis_from_id(out: Path, time_s, stance, bw) -> dict:
     from kneetribo.io.sto import read_sto
 
@@ -214,6 +240,20 @@ def markdown(result: dict) -> str:
             if run.get("returncode"):
                 lines.append(f"| {preset} | {trial} | failed (exit {run['returncode']}, see "
                              f"its msk.log) |" + " |" * 9)
+    tribo = [(p, t, c) for p, trials in result["runs"].items() for t, run in trials.items()
+             for c in run.get("cycles", []) if c.get("tribo")]
+    if tribo:
+        lines += ["", "| preset | trial | max pressure med / lat [MPa] | lat/med pressure | "
+                  "friction impulse med / lat [N s] | lat/med friction | min λ med / lat |",
+                  "|" + " --- |" * 7]
+        for p, t, c in tribo:
+            tr = c["tribo"]
+            m, lat = tr["medial"], tr["lateral"]
+            lines.append(
+                f"| {p} | {t} | {m['max_pressure_MPa']:.2f} / {lat['max_pressure_MPa']:.2f} | "
+                f"{tr['lateral_to_medial_pressure']:.2f} | {m['friction_impulse_N_s']:.1f} / "
+                f"{lat['friction_impulse_N_s']:.1f} | {tr['lateral_to_medial_friction']:.2f} | "
+                f"{m['min_lambda']:.2f} / {lat['min_lambda']:.2f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -226,6 +266,8 @@ def main() -> None:
                     help="also the treadmill trial (tmf_slow1)")
     ap.add_argument("--treadmill-cycles", type=int, default=2)
     ap.add_argument("--no-run", action="store_true", help="tabulate existing outputs")
+    ap.add_argument("--tribo", action="store_true",
+                    help="also stages 2-3 on every cycle (lateral/medial ratios)")
     args = ap.parse_args()
     trials = list(args.trials) + (["tmf_slow1"] if args.treadmill else [])
     result = {"mass_kg": MASS_KG, "bands": {"first_peak_bw": FIRST_PEAK_BW,
@@ -243,6 +285,9 @@ def main() -> None:
                   + (f", {run['wall_s']:.0f} s" if "wall_s" in run else ""), flush=True)
             run["cycles"] = [analyse_cycle(nc, out, trial)
                              for nc in sorted(out.glob("*_cycle*.nc"))]
+            if args.tribo:
+                for c in run["cycles"]:
+                    c["tribo"] = tribo_ratios(Path(c["file"]))
             result["runs"][preset][trial] = run
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "dm_subject_model.json").write_text(json.dumps(result, indent=1, default=str))
