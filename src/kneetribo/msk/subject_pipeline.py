@@ -76,6 +76,43 @@ def _data_root_for(model: Path) -> Path:
     return dm_data_dir()
 
 
+def check_subject_model(model: Path) -> None:
+    """Fail early, naming the file, when ``model`` is not a model this route can solve: it
+    needs DM.osim's primary and secondary knee coordinates, Blankevoort ligaments, muscles
+    and the three contact meshes (read from the XML, no OpenSim).
+
+    Raises
+    ------
+    InputError
+    """
+    from kneetribo.msk.knee.implant_knee import DM_PRIMARY, DM_SECONDARY
+    from kneetribo.msk.knee.osim_model import OsimModelError
+    from kneetribo.msk.knee.osim_reader import read_osim_model
+
+    try:
+        definition = read_osim_model(model)
+    except OsimModelError as exc:
+        raise InputError(f"--model {model}: {exc}") from None
+    names = {c.name for c in definition.coordinates}
+    missing = [c for c in DM_PRIMARY + DM_SECONDARY if c not in names]
+    meshes = {m.name for m in definition.contact_meshes}
+    lacking = [m for m in ("tibia_implant", "femur_implant", "patella_implant")
+               if m not in meshes]
+    problems = []
+    if missing:
+        problems.append(f"coordinates {', '.join(missing)}")
+    if lacking:
+        problems.append(f"contact meshes {', '.join(lacking)}")
+    if not definition.ligaments:
+        problems.append("ligaments (Blankevoort1991Ligament)")
+    if not definition.muscles:
+        problems.append("muscles")
+    if problems:
+        raise InputError(
+            f"--model {model}: not a model with an implant knee like DM.osim; it lacks "
+            + "; ".join(problems) + " (use --knee force-dependent or free-body for other models)")
+
+
 def _place_markers(folder: Path, *, model: Path, markers, marker_file: Path, stance) -> dict:
     """DM.osim's markers re-placed on a mid-stance frame of the trial (no static trial
     exists for DM; the model's markers are from another session), model not scaled."""
@@ -218,6 +255,7 @@ def run_subject_model_msk(
     model = Path(model)
     if not model.is_file():
         raise InputError(f"--model {model}: no such model file")
+    check_subject_model(model)
     if not isinstance(ground, MeasuredGrf):
         raise InputError("--model needs measured force plates (--grf and --external-loads)")
     out_dir = Path(out_dir)
