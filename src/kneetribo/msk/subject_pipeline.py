@@ -15,7 +15,7 @@ import json
 import os
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
 
@@ -37,6 +37,8 @@ from kneetribo.msk.trial import read_trial
 #: DM's implant meshes the solve reads (the data root's ``grand-challenge-dm/implant/``).
 IMPLANT_MESHES = ("tibial_insert_contact.stl", "femoral_component_contact.stl",
                   "patellar_button_contact.stl")
+#: IK accuracy of the retry when the coupled model does not assemble at the settings' one.
+IK_RETRY_ACCURACY = 1e-4
 #: Version of the per-cycle solve's cached arrays (bump when the solve changes).
 SOLVE_VERSION = 1
 
@@ -59,6 +61,7 @@ class SubjectModelResult:
     frames: list = field(default_factory=list)
     marker_rms_m: dict = field(default_factory=dict)
     step_seconds: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
     summary_file: str = ""
 
 
@@ -280,9 +283,22 @@ def run_subject_model_msk(
     ik_model = placed.folder / "placed.osim"
     progress(f"markers placed on the frame at {placed.info['placement_time_s']:.3f} s")
     tracked = tracked_markers(ot.model_markers(ik_model), data.markers, None, settings)
-    ik = run_inverse_kinematics(cache, model=ik_model,
-                                marker_file=marker_file, window=data.window,
-                                tracked=tracked.names, settings=settings)
+    notes = []
+    try:
+        ik = run_inverse_kinematics(cache, model=ik_model, marker_file=marker_file,
+                                    window=data.window, tracked=tracked.names,
+                                    settings=settings)
+    except ot.OpenSimToolError as exc:
+        # the spline couplers cannot always be assembled to the tight constraint tolerance
+        # that IK derives from its accuracy (DM og9: 1.5e-6 reached, 1e-6 required)
+        looser = replace(settings, ik_accuracy=IK_RETRY_ACCURACY)
+        note = (f"IK failed at accuracy {settings.ik_accuracy:g} ({str(exc)[:120]}…); "
+                f"solved again at {IK_RETRY_ACCURACY:g}")
+        progress(note)
+        notes.append(note)
+        ik = run_inverse_kinematics(cache, model=ik_model, marker_file=marker_file,
+                                    window=data.window, tracked=tracked.names,
+                                    settings=looser)
     seconds["ik"] = ik.step.seconds
     progress(f"ik: {ik.step.seconds:.1f} s{' (cached)' if ik.step.hit else ''}")
     loads = prepare_loads(cache, plates, settings.grf_lowpass_hz)
@@ -329,6 +345,7 @@ def run_subject_model_msk(
                               "work": summary.get("work", {}),
                               "iterations": summary.get("iterations")})
     result.step_seconds = seconds
+    result.notes = notes
     path = out_dir / f"{stem_name}_summary.json"
     result.summary_file = str(path)
     atomic_write_text(path, json.dumps(result.__dict__, indent=1, default=str))
