@@ -77,23 +77,16 @@ def run_trial(trial: str, preset: str, out: Path, extra: list[str]) -> dict:
 
 
 def right_stance(trial: str, cycle) -> dict:
-    from kneetribo.io.external_loads import read_external_loads
-    from kneetribo.io.sto import read_sto
-    from kneetribo.msk.gait_cycles import contact_phases
+    """Toe-off of the right plate contact that starts the cycle (dm_overground's reading)."""
+    from dm_overground import right_stance as plate_stance  # the sibling benchmark script
 
     m = data_root() / "grand-challenge-dm" / "motion"
-    loads = read_external_loads(m / f"DM_ngait_{trial}_external_loads.xml")
-    table = read_sto(loads.datafile if loads.datafile and Path(loads.datafile).is_file()
-                     else m / f"DM_ngait_{trial}_grf.sto")
-    forces = [f for f in loads.forces if f.applied_to_body in ("calcn_r", "toes_r", "talus_r")]
-    fy = np.sum([table.column(f.columns("force")[1]) for f in forces], axis=0)
-    phases = contact_phases(table.time_s, fy)
-    a, b = cycle
-    for on, off in zip(phases.on_s, phases.off_s, strict=True):
-        start = table.time_s[0] if np.isnan(on) else on
-        if abs(start - a) < 0.05 and np.isfinite(off):
-            return {"toe_off_percent": float(100.0 * (off - a) / (b - a))}
-    return {"toe_off_percent": 62.0}
+    stance = plate_stance(m / f"DM_ngait_{trial}_external_loads.xml",
+                          m / (f"DM_ngait_{trial}_grf_filt.sto" if trial.startswith("tmf")
+                               else f"DM_ngait_{trial}_grf.sto"), cycle)
+    if stance["toe_off_percent"] is None:
+        return {"toe_off_percent": 62.0}  # no plate contact found: a typical toe-off
+    return stance
 
 
 def analyse_cycle(nc: Path, out: Path, trial: str) -> dict:
