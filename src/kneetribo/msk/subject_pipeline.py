@@ -132,18 +132,17 @@ def _place_markers(folder: Path, *, model: Path, markers, marker_file: Path, sta
     mass = source.getTotalMass(source.initSystem())
     # unit scale factors and the model's own mass: the ScaleTool then only places markers
     # (with scaling switched off it reports an error line, though it places them)
-    placed = scale_and_place(
+    scale_and_place(
         folder, generic_model=model, marker_set=None, mass_kg=mass, height_m=None,
         manual_scales={"pelvis": np.ones(3)}, measurements=None, static_trc=marker_file,
         static_time_range=(t_static, t_static + 1.0 / markers.rate_hz),
         marker_weights={n: 1.0 for n in present})
-    # only the markers move: the placer's model also carries the static pose as its default
-    # coordinate values, from which the coupled secondary coordinates do not assemble
+    # only the placed marker set is taken over; the model (coordinate defaults, couplers)
+    # stays the IK model as written by the dmmodel step
     out = osim.Model(str(model))
     out.updateMarkerSet(osim.MarkerSet(str(folder / "placed_markers.xml")))
     out.finalizeConnections()
     out.printToXML(str(folder / "placed.osim"))
-    del placed
     return {"placement_time_s": float(t_static), "markers_placed": present}
 
 
