@@ -288,6 +288,10 @@ def _iterate(linearize, capacity_N, passive_N, volume_m3, inverse_dynamics_gf, q
         tau0 = lin.passive_gf
         if not (np.all(np.isfinite(tau0)) and np.all(np.isfinite(lin.stiffness))):
             reason = "non_finite"
+            if iterations == 1:  # nothing solved yet: the frame's arrays as NaN
+                a, force = np.full(len(c), np.nan), np.full(len(c), np.nan)
+                r, residual = np.full(n_p, np.nan), np.full(len(tau_id), np.nan)
+                dq = np.full(len(q), np.nan)
             break
         # K_SS is negative definite at a stable equilibrium; a floor of stiffness on every
         # secondary coordinate (Levenberg damping: it shortens the step, not the residual)

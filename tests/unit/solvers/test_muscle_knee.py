@@ -189,3 +189,16 @@ def test_presets_and_criterion_checks():
     np.testing.assert_allclose(VOLUME_WEIGHTED_2.weights([1.0, 3.0]), [0.5, 1.5])
     with pytest.raises(ValueError, match="exponent"):
         RecruitmentCriterion("bad", 0.5, False)
+
+
+def test_a_non_finite_pose_is_reported_with_nan_arrays():
+    def broken(q):
+        lin = linear_knee(q)
+        return Lin(1, np.array([np.nan, 0.0]), lin.stiffness, ARMS)
+
+    sol = solve_frame(broken, capacity_N=CAP, passive_N=np.zeros(2), volume_m3=np.ones(2),
+                      inverse_dynamics_gf=np.array([20.0, -50.0]), q0=np.array([X0]),
+                      rotational=np.array([True, False]), settings=SETTINGS)
+    assert not sol.converged and sol.reason == "non_finite"
+    assert sol.activation.shape == (2,) and np.all(np.isnan(sol.activation))
+    assert sol.residual.shape == (2,) and sol.reserve_gf.shape == (1,)
