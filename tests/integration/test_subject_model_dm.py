@@ -144,3 +144,24 @@ def test_without_the_quadriceps_pull_on_the_patella_the_knee_cannot_extend(og1):
                       settings=MuscleKneeSettings(max_iterations=10))
     knee_flex = knee.primary.index("knee_flex_r")
     assert abs(sol.reserve_gf[knee_flex]) > 10.0  # N m: the extension moment is not met
+
+
+def test_skipping_paths_a_coordinate_cannot_change_leaves_the_linearisation_unchanged(og1):
+    """The central differences skip the paths whose bodies a coordinate does not move apart
+    (a hip muscle on the knee coordinates, a ligament on the ankle): every output must equal
+    the full evaluation to finite-difference noise."""
+    knee, names, q = og1["knee"], og1["names"], og1["q"]
+    assert (~knee._lig_depends).sum() > 1000 and (~knee._mus_depends).sum() > 300
+    knee.set_pose(dict(zip(names, q[FRAMES_PERCENT[-1]], strict=True)))
+    fast = knee.linearize()
+    saved = knee._lig_depends.copy(), knee._mus_depends.copy()
+    try:
+        knee._lig_depends[:] = True
+        knee._mus_depends[:] = True
+        full = knee.linearize()
+    finally:
+        knee._lig_depends, knee._mus_depends = saved
+    np.testing.assert_allclose(fast.passive_gf, full.passive_gf, atol=1e-8)
+    np.testing.assert_allclose(fast.stiffness, full.stiffness,
+                               atol=1e-12 * np.abs(full.stiffness).max())
+    np.testing.assert_allclose(fast.muscle_gf_per_N, full.muscle_gf_per_N, atol=1e-10)

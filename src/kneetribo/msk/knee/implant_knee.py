@@ -219,6 +219,8 @@ class ImplantKnee:
         self._muscle_paths = [m.getGeometryPath() for m in self._muscles]
         self.volume_m3 = np.array([m.getOptimalFiberLength() * m.getMaxIsometricForce()
                                    for m in self._muscles]) / SPECIFIC_TENSION_PA
+        self._lig_depends = self._path_dependence(self._lig_paths)
+        self._mus_depends = self._path_dependence(self._muscle_paths)
         self.pairs = tuple(pairs)
         self._frames = [(self._frame(p.casting_frame), self._frame(p.target_frame))
                         for p in self.pairs]
@@ -227,6 +229,55 @@ class ImplantKnee:
         #: poses and in the contact evaluations), for the benchmarks.
         self.work = {"linearizations": 0, "poses": 0, "opensim_s": 0.0, "contact_s": 0.0}
         self.set_pose({})
+
+    def _moved_bodies(self, coordinate: str) -> set[str]:
+        """Bodies that move when ``coordinate`` changes: its joint's child and everything
+        below it in the tree."""
+        joints = self.model.getJointSet()
+        children: dict[str, list[str]] = {}
+        for i in range(joints.getSize()):
+            j = joints.get(i)
+            children.setdefault(j.getParentFrame().findBaseFrame().getName(), []).append(
+                j.getChildFrame().findBaseFrame().getName())
+        start = self._coords[coordinate].getJoint().getChildFrame().findBaseFrame().getName()
+        moved, todo = set(), [start]
+        while todo:
+            b = todo.pop()
+            if b not in moved:
+                moved.add(b)
+                todo.extend(children.get(b, []))
+        return moved
+
+    def _path_dependence(self, paths) -> np.ndarray:
+        """``(n_coordinates, n_paths)``: whether a coordinate can change a path's length.
+
+        A path whose points and wrap surfaces all lie on bodies the coordinate moves, or all
+        on bodies it does not, keeps its length exactly; its central differences are zero and
+        are not evaluated. A path with a point of another kind than a fixed ``PathPoint``
+        (moving or conditional points depend on coordinates themselves) counts as dependent
+        on every coordinate.
+        """
+        bodies = []
+        for path in paths:
+            points = path.getPathPointSet()
+            b = set()
+            plain = True
+            for j in range(points.getSize()):
+                point = points.get(j)
+                plain &= point.getConcreteClassName() == "PathPoint"
+                b.add(point.getParentFrame().findBaseFrame().getName())
+            wraps = path.getWrapSet()
+            for j in range(wraps.getSize()):
+                b.add(wraps.get(j).getWrapObject().getFrame().findBaseFrame().getName())
+            bodies.append(b if plain else None)
+        out = np.ones((len(self.coordinates), len(paths)), dtype=bool)
+        for k, name in enumerate(self.coordinates):
+            moved = self._moved_bodies(name)
+            for i, b in enumerate(bodies):
+                if b is not None:
+                    inside = len(b & moved)
+                    out[k, i] = 0 < inside < len(b)
+        return out
 
     def _frame(self, path):
         return self._osim.Frame.safeDownCast(self.model.getComponent(path))
@@ -332,11 +383,20 @@ class ImplantKnee:
         value = millard.getFiberForceLengthCurve().calcValue(fibre / l_opt)
         return float(value * millard.getMaxIsometricForce() * along / fibre)
 
-    def _pose_data(self):
-        lig = np.array([p.getLength(self.state) for p in self._lig_paths])
-        mus = np.array([p.getLength(self.state) for p in self._muscle_paths])
-        poses = [relative_pose(*_transform(c, self.state), *_transform(t, self.state))
-                 for c, t in self._frames]
+    def _pose_data(self, k: int | None = None, base=None):
+        """Path lengths and pair poses at the current pose; for a pose perturbed in
+        coordinate ``k``, the paths it cannot change keep their ``base`` lengths."""
+        s = self.state
+        if k is None:
+            lig = np.array([p.getLength(s) for p in self._lig_paths])
+            mus = np.array([p.getLength(s) for p in self._muscle_paths])
+        else:
+            lig, mus = base[0].copy(), base[1].copy()
+            for i in np.flatnonzero(self._lig_depends[k]):
+                lig[i] = self._lig_paths[i].getLength(s)
+            for i in np.flatnonzero(self._mus_depends[k]):
+                mus[i] = self._muscle_paths[i].getLength(s)
+        poses = [relative_pose(*_transform(c, s), *_transform(t, s)) for c, t in self._frames]
         return lig, mus, poses
 
     # ---------------------------------------------------------------- linearization
@@ -360,7 +420,7 @@ class ImplantKnee:
             for sign in (1.0, -1.0):
                 coord.setValue(self.state, base[k] + sign * h, False)
                 self.model.realizePosition(self.state)
-                data.append(self._pose_data())
+                data.append(self._pose_data(k, (lig0, mus0)))
             coord.setValue(self.state, base[k], False)
             (lp, mp, pp), (lm, mm, pm) = data
             a_lig[k] = (lp - lm) / (2 * h)
