@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from functools import partial
@@ -34,9 +35,6 @@ from kneetribo.msk.markers import clean_markers, tracked_markers
 from kneetribo.msk.settings import MskSettings
 from kneetribo.msk.trial import read_trial
 
-#: DM's implant meshes the solve reads (the data root's ``grand-challenge-dm/implant/``).
-IMPLANT_MESHES = ("tibial_insert_contact.stl", "femoral_component_contact.stl",
-                  "patellar_button_contact.stl")
 #: IK accuracy of the retry when the coupled model does not assemble at the settings' one.
 IK_RETRY_ACCURACY = 1e-4
 #: Version of the per-cycle solve's cached arrays (bump when the solve changes).
@@ -73,8 +71,9 @@ def _data_root_for(model: Path) -> Path:
         return root
     from kneetribo.data import example_file
     from kneetribo.msk.knee.contact_step import dm_data_dir
+    from kneetribo.msk.knee.implant_knee import DM_IMPLANT_MESHES
 
-    for mesh in IMPLANT_MESHES:  # fetched on first use where $KNEETRIBO_DATA is not set
+    for mesh in DM_IMPLANT_MESHES:  # fetched on first use where $KNEETRIBO_DATA is not set
         example_file(f"grand-challenge-dm/implant/{mesh}")
     return dm_data_dir()
 
@@ -268,10 +267,10 @@ def run_subject_model_msk(
     progress(f"{len(data.cycles)} {settings.side} cycle(s): "
              + ", ".join(f"{a:.3f}–{b:.3f} s" for a, b in data.cycles))
     seconds = {}
-    models_step_start = _clock()
+    models_step_start = time.perf_counter()
     models_cache = StepCache(models_cache_dir) if models_cache_dir else cache
     models = prepare_models(models_cache, model, data_root, progress)
-    seconds["dmmodel"] = _clock() - models_step_start
+    seconds["dmmodel"] = time.perf_counter() - models_step_start
     marker_file = clean_markers(cache, trial.markers_trc, data.markers)
     placement = tuple(data.events["placement_cycle"])
     placed = cache.run("dmplace", {"model": models.inverse_kinematics, "trc": trial.markers_trc,
@@ -349,12 +348,6 @@ def run_subject_model_msk(
     result.summary_file = str(path)
     atomic_write_text(path, json.dumps(result.__dict__, indent=1, default=str))
     return result
-
-
-def _clock() -> float:
-    import time
-
-    return time.perf_counter()
 
 
 def _peak_summary(peaks, split) -> dict:

@@ -139,6 +139,34 @@ class ContactPair:
     compartments: Mapping[str, np.ndarray] = field(default_factory=dict)
 
 
+def dm_contact_pair(dm, implant_dir, force_name: str, mesh_name: str, mesh_file: str, *,
+                    femur=None) -> ContactPair:
+    """One of DM.osim's ``Smith2018ArticularContactForce`` pairs as a :class:`ContactPair`:
+    the mesh ``mesh_file`` (of DM.osim's contact mesh ``mesh_name``) carrying the pressure,
+    on the femoral component as the rigid casting body, with OpenSim-JAM's lumped layer of
+    the two meshes' properties when the force uses it; the compartments split at ``z = 0``
+    for the tibiofemoral pair (``knee_contact``). ``femur`` is an already read femoral
+    component mesh (read from ``implant_dir`` otherwise)."""
+    from kneetribo.io.contact_mesh import read_contact_mesh
+
+    implant_dir = Path(implant_dir)
+    meshes = {m.name: m for m in dm.contact_meshes}
+    force = next(f for f in dm.contact_forces if f.name == force_name)
+    own, fem = meshes[mesh_name], meshes["femur_implant"]
+    if force.use_lumped_contact_model is False:
+        e, nu, h = own.elastic_modulus_Pa, own.poissons_ratio, own.thickness_m
+    else:
+        e, nu, h = lumped_layer(own.elastic_modulus_Pa, own.poissons_ratio, own.thickness_m,
+                                fem.elastic_modulus_Pa, fem.poissons_ratio, fem.thickness_m)
+    target = read_contact_mesh(implant_dir / mesh_file, thickness_m=h, youngs_modulus_Pa=e,
+                               poisson_ratio=nu)
+    if femur is None:
+        femur = read_contact_mesh(implant_dir / DM_FEMUR_MESH)
+    masks = compartment_masks(target, axis=(0, 0, 1)) if force_name == "knee_contact" else {}
+    return ContactPair(name=force_name, target=target, casting=femur, target_frame=own.frame,
+                       casting_frame=fem.frame, compartments=masks)
+
+
 @dataclass(frozen=True)
 class TibiaLoad:
     """A force fixed in a body frame, applied at a point of that body (a follower load).
@@ -265,7 +293,6 @@ class KneeEquilibrium:
         the bundles attached to the patella (PT, mPFL, lPFL) are left out: a relaxed extensor
         mechanism, whose tendon force in a passive knee is the passive quadriceps force.
         """
-        from kneetribo.io.contact_mesh import read_contact_mesh
         from kneetribo.msk.knee.model import read_osim_model, write_stripped_model
 
         data_dir = Path(data_dir)
@@ -273,20 +300,7 @@ class KneeEquilibrium:
         implant = data_dir / "grand-challenge-dm" / "implant"
         dm = definition or read_osim_model(dm_path)
         model_path = write_stripped_model(dm_path, workdir, keep_ligaments=True)
-        meshes = {m.name: m for m in dm.contact_meshes}
-        force = next(f for f in dm.contact_forces if f.name == "knee_contact")
-        tib, fem = meshes["tibia_implant"], meshes["femur_implant"]
-        if force.use_lumped_contact_model is False:
-            e, nu, h = tib.elastic_modulus_Pa, tib.poissons_ratio, tib.thickness_m
-        else:
-            e, nu, h = lumped_layer(tib.elastic_modulus_Pa, tib.poissons_ratio, tib.thickness_m,
-                                    fem.elastic_modulus_Pa, fem.poissons_ratio, fem.thickness_m)
-        insert = read_contact_mesh(implant / DM_INSERT_MESH, thickness_m=h,
-                                   youngs_modulus_Pa=e, poisson_ratio=nu)
-        femur = read_contact_mesh(implant / DM_FEMUR_MESH)
-        pair = ContactPair(
-            name="knee_contact", target=insert, casting=femur, target_frame=tib.frame,
-            casting_frame=fem.frame, compartments=compartment_masks(insert, axis=(0, 0, 1)))
+        pair = dm_contact_pair(dm, implant, "knee_contact", "tibia_implant", DM_INSERT_MESH)
         ligaments = [b.name for b in dm.ligaments
                      if include_patellar_ligaments or "patella_r" not in b.bodies]
         return cls(model_path, dm, pair, ligaments=ligaments, settings=settings)

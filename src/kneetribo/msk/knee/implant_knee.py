@@ -49,6 +49,7 @@ from kneetribo.msk.knee.equilibrium import (
     ROTATIONAL_COORDINATES,
     TIBIOFEMORAL_SECONDARY,
     ContactPair,
+    dm_contact_pair,
 )
 from kneetribo.msk.knee.generalized_forces import (
     EquilibriumError,
@@ -57,7 +58,6 @@ from kneetribo.msk.knee.generalized_forces import (
     wrench_generalized_forces,
 )
 from kneetribo.physics.elastic_foundation import (
-    compartment_masks,
     contact_jacobian,
     contact_loads,
     contact_pressures,
@@ -66,6 +66,8 @@ from kneetribo.physics.ligament import blankevoort_force_N, blankevoort_stiffnes
 
 #: DM's patellar button (the casting mesh of DM.osim's ``pf_contact``; metres, patella_implant).
 DM_PATELLA_MESH = "patellar_button_contact.stl"
+#: DM's implant meshes the solve reads (the data root's ``grand-challenge-dm/implant/``).
+DM_IMPLANT_MESHES = (DM_INSERT_MESH, DM_FEMUR_MESH, DM_PATELLA_MESH)
 #: The eleven secondary coordinates of DM's right knee.
 DM_SECONDARY = TIBIOFEMORAL_SECONDARY + PATELLOFEMORAL_SECONDARY
 #: Primary coordinates whose equations the muscles satisfy (COMAK's choice for DM:
@@ -230,15 +232,9 @@ class ImplantKnee:
         self.work = {"linearizations": 0, "poses": 0, "opensim_s": 0.0, "contact_s": 0.0}
         self.set_pose({})
 
-    def _moved_bodies(self, coordinate: str) -> set[str]:
+    def _moved_bodies(self, coordinate: str, children: Mapping[str, list[str]]) -> set[str]:
         """Bodies that move when ``coordinate`` changes: its joint's child and everything
-        below it in the tree."""
-        joints = self.model.getJointSet()
-        children: dict[str, list[str]] = {}
-        for i in range(joints.getSize()):
-            j = joints.get(i)
-            children.setdefault(j.getParentFrame().findBaseFrame().getName(), []).append(
-                j.getChildFrame().findBaseFrame().getName())
+        below it in the tree (``children``: body → child bodies)."""
         start = self._coords[coordinate].getJoint().getChildFrame().findBaseFrame().getName()
         moved, todo = set(), [start]
         while todo:
@@ -270,9 +266,15 @@ class ImplantKnee:
             for j in range(wraps.getSize()):
                 b.add(wraps.get(j).getWrapObject().getFrame().findBaseFrame().getName())
             bodies.append(b if plain else None)
+        joints = self.model.getJointSet()
+        children: dict[str, list[str]] = {}
+        for i in range(joints.getSize()):
+            j = joints.get(i)
+            children.setdefault(j.getParentFrame().findBaseFrame().getName(), []).append(
+                j.getChildFrame().findBaseFrame().getName())
         out = np.ones((len(self.coordinates), len(paths)), dtype=bool)
         for k, name in enumerate(self.coordinates):
-            moved = self._moved_bodies(name)
+            moved = self._moved_bodies(name, children)
             for i, b in enumerate(bodies):
                 if b is not None:
                     inside = len(b & moved)
@@ -295,35 +297,17 @@ class ImplantKnee:
         """
         from kneetribo.io.contact_mesh import read_contact_mesh
         from kneetribo.msk.knee.model import read_osim_model, write_stripped_model
-        from kneetribo.physics.foundation_layer import lumped_layer
 
         data_dir = Path(data_dir)
         dm_path = Path(dm_path or data_dir / "grand-challenge-dm" / "model" / "DM.osim")
         implant = data_dir / "grand-challenge-dm" / "implant"
         dm = read_osim_model(dm_path)
         model_path = model or write_stripped_model(dm_path, workdir, keep_ligaments=True)
-        meshes = {m.name: m for m in dm.contact_meshes}
-        fem = meshes["femur_implant"]
         femur = read_contact_mesh(implant / DM_FEMUR_MESH)
-        pairs = []
-        for force_name, mesh_name, mesh_file in (
-                ("knee_contact", "tibia_implant", DM_INSERT_MESH),
-                ("pf_contact", "patella_implant", DM_PATELLA_MESH)):
-            force = next(f for f in dm.contact_forces if f.name == force_name)
-            own = meshes[mesh_name]
-            if force.use_lumped_contact_model is False:
-                e, nu, h = own.elastic_modulus_Pa, own.poissons_ratio, own.thickness_m
-            else:
-                e, nu, h = lumped_layer(own.elastic_modulus_Pa, own.poissons_ratio,
-                                        own.thickness_m, fem.elastic_modulus_Pa,
-                                        fem.poissons_ratio, fem.thickness_m)
-            target = read_contact_mesh(implant / mesh_file, thickness_m=h,
-                                       youngs_modulus_Pa=e, poisson_ratio=nu)
-            masks = (compartment_masks(target, axis=(0, 0, 1))
-                     if force_name == "knee_contact" else {})
-            pairs.append(ContactPair(name=force_name, target=target, casting=femur,
-                                     target_frame=own.frame, casting_frame=fem.frame,
-                                     compartments=masks))
+        pairs = [dm_contact_pair(dm, implant, "knee_contact", "tibia_implant", DM_INSERT_MESH,
+                                 femur=femur),
+                 dm_contact_pair(dm, implant, "pf_contact", "patella_implant", DM_PATELLA_MESH,
+                                 femur=femur)]
         return cls(model_path, dm, pairs, **kwargs)
 
     # ---------------------------------------------------------------- poses
@@ -467,5 +451,5 @@ class ImplantKnee:
             pair_gf=pair_gf, pair_pose={p.name: poses0[j] for j, p in enumerate(self.pairs)})
 
 
-__all__ = ["DM_PATELLA_MESH", "DM_PRIMARY", "DM_SECONDARY", "ImplantKnee", "Linearization",
-           "MuscleState"]
+__all__ = ["DM_IMPLANT_MESHES", "DM_PATELLA_MESH", "DM_PRIMARY", "DM_SECONDARY", "ImplantKnee",
+           "Linearization", "MuscleState"]

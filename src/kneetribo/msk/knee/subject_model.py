@@ -42,7 +42,6 @@ from kneetribo.msk.cache import StepCache
 from kneetribo.msk.knee.contact_split import ContactSplitCycle
 from kneetribo.msk.knee.implant_knee import DM_SECONDARY, ImplantKnee
 from kneetribo.solvers.muscle_knee import (
-    RECRUITMENT_PRESETS,
     MuscleKneeSettings,
     solve_frame,
     solve_secondary,
@@ -152,12 +151,11 @@ class DmModels:
 
 
 def prepare_models(cache: StepCache, dm_path: Path, data_dir: Path, progress) -> DmModels:
-    from kneetribo.msk.knee.implant_knee import DM_PATELLA_MESH
+    from kneetribo.msk.knee.implant_knee import DM_IMPLANT_MESHES
 
     implant = data_dir / "grand-challenge-dm" / "implant"
     key = {"model": dm_path, "flexion_deg": list(COUPLER_FLEXION_DEG),
-           "meshes": [implant / DM_PATELLA_MESH, implant / "tibial_insert_contact.stl",
-                      implant / "femoral_component_contact.stl"],
+           "meshes": [implant / m for m in DM_IMPLANT_MESHES],
            "passive_activation": PASSIVE_ACTIVATION}
     step = cache.run("dmmodel", key, partial(write_models, dm_path=dm_path,
                                               data_dir=data_dir, progress=progress))
@@ -308,5 +306,5 @@ def _split_cycle(knee: ImplantKnee, times, flexion, out: dict, tf_names) -> Cont
         anterior_in_insert=anterior, source="knee-and-muscle solve on the subject's model")
 
 
-__all__ = ["COUPLER_FLEXION_DEG", "DmModels", "RECRUITMENT_PRESETS", "frame_inputs",
-           "prepare_models", "solve_cycle", "write_models"]
+__all__ = ["COUPLER_FLEXION_DEG", "DmModels", "frame_inputs", "prepare_models",
+           "solve_cycle", "write_models"]
