@@ -327,9 +327,10 @@ def folder_entry(
 
     ``work`` writes into a temporary folder and returns a small JSON summary (``info``);
     the marker file (``seconds``, ``info``, ``cache`` = the key record, and ``describe``)
-    is written last and the folder renamed into place. A stale folder is replaced. If
-    ``work`` fails, its folder is kept as ``<root>/.failed-<name>-<slot>`` for inspection
-    (a dot-name is never taken for an entry) and the error propagates.
+    is written last and the folder renamed into place. A stale folder is replaced; an entry
+    that another process finished meanwhile is kept (and this one dropped). If ``work``
+    fails, its folder is kept as ``<root>/.failed-<name>-<slot>`` for inspection (a
+    dot-name is never taken for an entry) and the error propagates.
     """
     root = Path(root)
     final = root / f"{name}-{key.slot}"
@@ -349,6 +350,12 @@ def folder_entry(
             "cache": key.record(),
         }
         (tmp / marker).write_text(json.dumps(record, indent=1))
+        # another process (a study's parallel task) may have made the same entry meanwhile:
+        # keep the one in place, which that process may be reading
+        now = read_json(final / marker)
+        if now is not None and key.state(now.get("cache", {})) == HIT:
+            shutil.rmtree(tmp, ignore_errors=True)
+            return FolderEntry(final, state, now)
         _replace_folder(tmp, final)
     except BaseException:
         _replace_folder(tmp, root / f".failed-{name}-{key.slot}")

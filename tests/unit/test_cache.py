@@ -141,6 +141,25 @@ def test_folder_entry_is_atomic_replaced_when_stale_and_kept_on_failure(monkeypa
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".step")) == []
 
 
+def test_folder_entry_keeps_an_entry_another_process_finished_meanwhile(tmp_path):
+    """Two parallel tasks computing one step: the second to finish keeps the first's folder
+    (which the first may be reading) and drops its own."""
+    key = CacheKey.of({"x": 1}, ["kneetribo.msk"])
+
+    def first(folder: Path):
+        (folder / "out.txt").write_text("first")
+
+    def racing(folder: Path):
+        # the other process finishes the same entry while this one works
+        cache.folder_entry(tmp_path, "step", key, first)
+        (folder / "out.txt").write_text("second")
+        return {"who": "second"}
+
+    kept = cache.folder_entry(tmp_path, "step", key, racing)
+    assert (kept.folder / "out.txt").read_text() == "first" and kept.marker["info"] == {}
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f"step-{key.slot}"]
+
+
 def test_msk_step_cache_keeps_its_api_and_recomputes_steps_of_other_code(monkeypatch, tmp_path):
     from kneetribo.msk.cache import StepCache, StepResult, file_digest, key_of
 

@@ -43,7 +43,7 @@ def run(study_argument, out_dir, scheduler, workers, progress, check, **kwargs) 
     """Run a study: gait trials → knee loads → compartment loads and velocities → mixed EHL.
 
     STUDY_FILE (or --study FILE) is the study TOML. Without it the built-in example
-    study runs (DM treadmill, 8 right-knee cycles; subject01; knee-healthy; the DM implant).
+    study runs (DM treadmill, 3 right-knee cycles; subject01; knee-healthy; stage 1 on DM.osim).
     The parameter flags override the study's values (recorded as comments at the end of
     the dataset's study_toml). Finished tasks are kept in OUT/tasks/ and a rerun skips
     them, so an interrupted run resumes where it stopped.

@@ -250,6 +250,7 @@ def run_subject_model_msk(
     """
     from kneetribo.msk.knee.contact_step import load_contact_cycle
     from kneetribo.msk.knee.subject_model import prepare_models
+    from kneetribo.msk.knee.subject_scaling import scale_subject_model
     from kneetribo.msk.outputs import write_cycle_files
 
     settings = settings or MskSettings()
@@ -269,19 +270,33 @@ def run_subject_model_msk(
     seconds = {}
     models_step_start = time.perf_counter()
     models_cache = StepCache(models_cache_dir) if models_cache_dir else cache
-    models = prepare_models(models_cache, model, data_root, progress)
+    solved_model = model
+    if trial.static_trc is not None:
+        # another subject: DM.osim scaled to the static trial, the implant at its own size
+        solved_model = scale_subject_model(
+            models_cache, model, trial.static_trc, mass_kg=trial.mass_kg,
+            height_m=trial.height_m, labels=list(data.markers.marker_names),
+            progress=progress)
+    models = prepare_models(models_cache, solved_model, data_root, progress)
     seconds["dmmodel"] = time.perf_counter() - models_step_start
     marker_file = clean_markers(cache, trial.markers_trc, data.markers)
-    placement = tuple(data.events["placement_cycle"])
-    placed = cache.run("dmplace", {"model": models.inverse_kinematics, "trc": trial.markers_trc,
-                                   "stance": list(placement)},
-                       partial(_place_markers, model=models.inverse_kinematics,
-                               markers=data.markers, marker_file=marker_file,
-                               stance=placement))
-    ik_model = placed.folder / "placed.osim"
-    progress(f"markers placed on the frame at {placed.info['placement_time_s']:.3f} s")
-    tracked = tracked_markers(ot.model_markers(ik_model), data.markers, None, settings)
-    notes = []
+    if trial.static_trc is not None:
+        ik_model = models.inverse_kinematics  # markers placed on the static trial
+    else:
+        placement = tuple(data.events["placement_cycle"])
+        placed = cache.run("dmplace", {"model": models.inverse_kinematics,
+                                       "trc": trial.markers_trc, "stance": list(placement)},
+                           partial(_place_markers, model=models.inverse_kinematics,
+                                   markers=data.markers, marker_file=marker_file,
+                                   stance=placement))
+        ik_model = placed.folder / "placed.osim"
+        progress(f"markers placed on the frame at {placed.info['placement_time_s']:.3f} s")
+    static = None
+    if trial.static_trc is not None:  # the static route's choice: no arms, no moved markers
+        from kneetribo.io.trc import read_trc
+        static = read_trc(trial.static_trc)
+    tracked = tracked_markers(ot.model_markers(ik_model), data.markers, static, settings)
+    notes = list(tracked.notes)
     try:
         ik = run_inverse_kinematics(cache, model=ik_model, marker_file=marker_file,
                                     window=data.window, tracked=tracked.names,
@@ -318,7 +333,7 @@ def run_subject_model_msk(
         step = cache.run("kneemuscle", key, partial(
             _solve_cycle_step, models=models, motion=ik.motion,
             id_table=inverse.step.folder / "id.sto", cycle=cycle, settings=settings,
-            data_root=data_root, dm_path=model, progress=progress))
+            data_root=data_root, dm_path=solved_model, progress=progress))
         seconds[f"kneemuscle_cycle{k}"] = step.seconds
         split = load_contact_cycle(step.folder / "contact.npz")
         with np.load(step.folder / "frames.npz") as f:
@@ -328,6 +343,7 @@ def run_subject_model_msk(
         attrs = {"side": settings.side, "mass_kg": trial.mass_kg, "cycle": k,
                  "subject": result.subject, "knee_split": "contact",
                  "knee_model": "subject-model", "model": str(model),
+                 "scaled_to_static": str(trial.static_trc or ""),
                  "recruitment": settings.recruitment,
                  "contact_frames_converged": int(np.sum(split.converged)),
                  "contact_failed_frames": json.dumps(summary.get("failed", []))}

@@ -174,7 +174,9 @@ def _cycles_in_trial(options: dict, settings: dict) -> int:
     from kneetribo.msk.pipeline import MskSettings, inputs_from_options
     from kneetribo.msk.trial import read_trial
 
-    trial, ground = inputs_from_options(**options)
+    # the subject-model route reads the same trial (its model is no input to the detection)
+    trial, ground = inputs_from_options(
+        **{k: v for k, v in options.items() if k != "own_model"})
     known = {f.name for f in fields(MskSettings)}
     msk_settings = MskSettings(**{k: v for k, v in settings.items() if k in known})
     plates = read_plates(ground) if hasattr(ground, "external_loads_file") else None

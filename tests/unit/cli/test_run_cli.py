@@ -11,8 +11,8 @@ from kneetribo.cli.main import cli
 def test_run_check_lists_the_example_studys_stage1_tasks(shared_data):
     result = CliRunner().invoke(cli, ["run", "--check"])
     assert result.exit_code == 0, result.output
-    assert "3 subject(s), 10 stage-1 task(s)" in result.output
-    assert result.output.count("msk--DM--tmf_slow1--c") == 8
+    assert "3 subject(s), 5 stage-1 task(s)" in result.output
+    assert result.output.count("msk--DM--tmf_slow1--c") == 3
 
 
 def test_bad_study_file_is_a_one_line_error_naming_the_key(tmp_path):
@@ -138,11 +138,11 @@ def test_check_refuses_a_missing_loads_csv(shared_data, tmp_path):
 def test_check_plans_no_more_tasks_than_the_trial_has_cycles(shared_data, tmp_path):
     """max_cycles beyond the data plans one task per cycle found (and hashes each file once)."""
     text = _example_text()
-    assert "max_cycles = 8" in text
+    assert "max_cycles = 3" in text
     counts = {}
     for requested in (8, 1_000_000):
         study = tmp_path / f"study{requested}.toml"
-        study.write_text(text.replace("max_cycles = 8", f"max_cycles = {requested}", 1))
+        study.write_text(text.replace("max_cycles = 3", f"max_cycles = {requested}", 1))
         result = CliRunner().invoke(cli, ["run", str(study), "--check"])
         assert result.exit_code == 0, result.output
         counts[requested] = sum("msk--DM--" in line for line in result.output.splitlines())
@@ -178,9 +178,10 @@ def test_msk_takes_its_settings_from_the_study_and_flags_override(
     seen = _record_msk_settings(monkeypatch)
     study = tmp_path / "study.toml"
     text = _example_text()
-    old = "activation_exponent = 5.0"
+    old = 'recruitment = "volume-weighted-2"'
     assert old in text
-    study.write_text(text.replace(old, "activation_exponent = 3.0\ngrf_lowpass_hz = 10.0", 1))
+    study.write_text(
+        text.replace(old, old + "\nactivation_exponent = 3.0\ngrf_lowpass_hz = 10.0", 1))
     base = _msk_args(shared_data, tmp_path)
     CliRunner().invoke(cli, [*base, "--study", str(study)])
     CliRunner().invoke(cli, [*base, "--study", str(study), "--activation-exponent", "2"])
@@ -198,7 +199,8 @@ def test_knee_model_comes_from_the_study_and_the_flag_overrides_it(
     seen = _record_msk_settings(monkeypatch)
     study = tmp_path / "study.toml"
     text = _example_text()
-    old = "activation_exponent = 5.0"
+    old = 'recruitment = "volume-weighted-2"'
+    assert old in text
     study.write_text(text.replace(old, old + '\nknee_model = "free-body"', 1))
     base = _msk_args(shared_data, tmp_path)
     CliRunner().invoke(cli, [*base, "--study", str(study)])

@@ -31,8 +31,12 @@ def test_builtin_example_study_is_valid():
     names = [s.name for s in study.config.subjects]
     assert names == ["DM", "subject01", "knee-healthy"]
     dm = study.config.subjects[0]
-    assert dm.max_cycles == 8 and dm.side == "right" and dm.mass_kg == 70.0
-    assert study.config.msk.activation_exponent == 5.0
+    assert dm.max_cycles == 3 and dm.side == "right" and dm.mass_kg == 70.0
+    assert study.config.msk.recruitment == "volume-weighted-2"
+    # every subject's stage 1 on DM.osim; the healthy subjects' scaled to their static trials
+    trials = [s.trials[0] for s in study.config.subjects]
+    assert all(t.model.endswith("grand-challenge-dm/model/DM.osim") for t in trials)
+    assert [t.static is not None for t in trials] == [False, True, True]
 
 
 def test_defaults_are_the_papers_parameters():

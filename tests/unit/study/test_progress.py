@@ -15,9 +15,9 @@ from .byo import write_cycles, write_study
 def test_expected_tribo_tasks_from_the_study_file(tmp_path, shared_data):
     path = write_study(tmp_path, {"A": (70.0, write_cycles(tmp_path, [2200, 2100, 2000]))})
     assert expected_tribo_tasks(load_study(path)) == (6, True)
-    # the example: DM with max_cycles = 8; the other two subjects' cycles are found by stage 1
+    # the example: DM with max_cycles = 3; the other two subjects' cycles are found by stage 1
     total, exact = expected_tribo_tasks(load_study(example_study_path()))
-    assert total >= 2 * 8 + 2 + 2 and not exact
+    assert total >= 2 * 3 + 2 + 2 and not exact
 
 
 def test_total_is_an_estimate_while_planning_then_exact():

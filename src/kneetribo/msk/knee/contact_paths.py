@@ -16,6 +16,26 @@ from kneetribo.errors import InputError
 from kneetribo.msk.knee.contact_split import COMPARTMENTS, ContactSplitCycle
 
 
+def bridge_gaps(t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``x`` (frames first) with its non-finite frames linearly interpolated from the finite
+    ones, periodically over the cycle ``t`` (a gap at the end is bridged to the start).
+    Unchanged when every frame is finite or none is."""
+    x = np.asarray(x, dtype=float)
+    ok = np.all(np.isfinite(x.reshape(len(t), -1)), axis=1)
+    if ok.all() or not ok.any():
+        return x
+    period = t[-1] - t[0]
+    known = t[ok]
+    # one period's copies on both sides make the interpolation periodic
+    tt = np.concatenate([known - period, known, known + period])
+    flat = x.reshape(len(t), -1)
+    out = flat.copy()
+    for j in range(flat.shape[1]):
+        values = flat[ok, j]
+        out[~ok, j] = np.interp(t[~ok], tt, np.concatenate([values, values, values]))
+    return out.reshape(x.shape)
+
+
 def contact_velocities(result: ContactSplitCycle, cutoff_hz: float | None = 6.0):
     """Sagittal surface velocities per compartment from the CoP paths (periodic cycle).
 
@@ -27,18 +47,24 @@ def contact_velocities(result: ContactSplitCycle, cutoff_hz: float | None = 6.0)
     ``u_fem = u_tib``; a femur spinning in place (fixed tibial contact) gives ``u_tib = 0``.
     Both positive anterior, as :mod:`kneetribo.physics.contact_kinematics`.
 
+    Where a compartment carries no load (lift-off) its CoP is undefined: the paths are bridged
+    there linearly, over the cycle's end if need be (:func:`bridge_gaps`), so that the filter
+    does not spread the gap over the whole cycle.
+
     Returns
     -------
     dict
-        ``{compartment: (u_fem, u_tib)}`` [m/s], NaN-free only where the CoP is defined.
+        ``{compartment: (u_fem, u_tib)}`` [m/s]; NaN only for a compartment never in contact.
     """
     from kneetribo.physics.contact_kinematics import lowpass_and_differentiate
 
     t = result.time_s
     out = {}
     for c in COMPARTMENTS:
-        _, s_dot = lowpass_and_differentiate(t, result.cop_ap_m[c], cutoff_hz, periodic=True)
-        _, w = lowpass_and_differentiate(t, result.cop_femur_m[c].T, cutoff_hz, periodic=True)
+        s_path = bridge_gaps(t, result.cop_ap_m[c])
+        f_path = bridge_gaps(t, result.cop_femur_m[c].T)
+        _, s_dot = lowpass_and_differentiate(t, s_path, cutoff_hz, periodic=True)
+        _, w = lowpass_and_differentiate(t, f_path, cutoff_hz, periodic=True)
         w_ins = np.einsum("nji,jn->ni", result.implant_rotation, w)  # R^T w per frame
         u_fem = -(w_ins @ result.anterior_in_insert)
         out[c] = (u_fem, -s_dot)

@@ -57,3 +57,37 @@ def test_cop_path_velocities_rolling_and_spinning(motion):
     assert np.allclose(u_fem[inner], radius * theta_dot[inner], atol=2e-4)
     expected_tib = radius * theta_dot if motion == "rolling" else np.zeros(n)
     assert np.allclose(u_tib[inner], expected_tib[inner], atol=2e-4)
+
+
+def test_bridge_gaps_interpolates_inside_and_over_the_cycle_end():
+    from kneetribo.msk.knee.contact_paths import bridge_gaps
+
+    t = np.linspace(0.0, 1.0, 11)
+    x = 2.0 * t
+    x[[4, 5]] = np.nan  # inside: the straight line back
+    np.testing.assert_allclose(bridge_gaps(t, x), 2.0 * t)
+    y = np.column_stack([t, -t])
+    y[[9, 10, 0]] = np.nan  # over the end: from frame 8 (0.8) to frame 1 (0.1) one period on
+    out = bridge_gaps(t, y)
+    np.testing.assert_allclose(out[[9, 10, 0], 0], [0.8 - 0.7 / 3, 0.8 - 1.4 / 3, 0.8 - 1.4 / 3])
+    assert np.all(np.isfinite(out)) and bridge_gaps(t, np.full(11, np.nan)).shape == (11,)
+
+
+def test_a_lifted_off_frame_leaves_the_velocities_finite_and_rolling_elsewhere():
+    """A compartment without contact in one frame (CoP NaN): the other frames' velocities are
+    those of the full path (without bridging, the filter made the whole cycle NaN)."""
+    n = 401
+    t = np.linspace(0.0, 1.0, n)
+    theta = 0.3 * np.sin(2 * np.pi * t)
+    radius = 0.04
+    full = _synthetic_cycle(theta, -radius * theta, radius, n)
+    gap = _synthetic_cycle(theta, -radius * theta, radius, n)
+    gap.cop_ap_m["lateral"] = gap.cop_ap_m["lateral"].copy()
+    gap.cop_ap_m["lateral"][200] = np.nan
+    gap.cop_femur_m["lateral"] = gap.cop_femur_m["lateral"].copy()
+    gap.cop_femur_m["lateral"][200] = np.nan
+    a = contact_velocities(full, cutoff_hz=6.0)["lateral"]
+    b = contact_velocities(gap, cutoff_hz=6.0)["lateral"]
+    assert all(np.all(np.isfinite(v)) for v in b)
+    np.testing.assert_allclose(b[1], a[1], atol=1e-3)
+    np.testing.assert_allclose(b[0], a[0], atol=1e-3)

@@ -99,7 +99,7 @@ def test_study_passes_the_knee_model_to_the_stage1_settings(tmp_path):
     from kneetribo.study.config import example_study_path, load_study
 
     text = example_study_path().read_text()
-    old = "activation_exponent = 5.0"
+    old = 'recruitment = "volume-weighted-2"'
     assert old in text
     path = tmp_path / "study.toml"
     path.write_text(text.replace(old, old + '\nknee_model = "free-body"', 1))
