@@ -3,7 +3,8 @@
 A study's tribo tasks are known only as its stage-1 tasks find the gait cycles, so the bar's
 total starts as an estimate from the study file (the cycles it names, or ``max_cycles``) and
 becomes exact when the last stage-1 task has finished; until then the counts say
-"planning". The bar ticks its elapsed time every second (a task takes minutes), and shows no
+"planning". On a terminal the bar ticks its elapsed time every second (a task takes
+minutes); elsewhere (a cluster job's log) it draws at most once per 30 s. It shows no
 remaining-time estimate: stage-1 and tribo tasks differ by two orders of magnitude in length,
 so a rate-based estimate would be wrong most of the time.
 """
@@ -12,9 +13,13 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 
 #: Seconds between redraws of the elapsed time while no task finishes.
 TICK_S = 1.0
+#: Where the bar's output is no terminal (a cluster job's log), it draws at most once per this
+#: interval [s], and once at the end.
+FILE_INTERVAL_S = 30.0
 
 _STAGES = ("msk", "tribo")
 _LABELS = {"msk": "stage 1", "tribo": "tribo"}
@@ -69,12 +74,17 @@ class StudyProgress:
         self.expected_tribo = expected_tribo
         self.planning = True
         self._lock = threading.Lock()
+        stream = sys.stderr
+        self.interactive = bool(getattr(stream, "isatty", lambda: False)())
+        self._interval = TICK_S if self.interactive else FILE_INTERVAL_S
+        self._last_draw = -float("inf")
         self._bar = tqdm(
             total=0,
             unit="task",
             desc="kneetribo run",
-            file=sys.stderr,
+            file=stream,
             dynamic_ncols=True,
+            mininterval=0.1 if self.interactive else float("inf"),
             disable=not enabled,
             bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} tasks "
             "[{elapsed}] {postfix}",
@@ -121,17 +131,24 @@ class StudyProgress:
             self._bar.total = max(self.total(), self._bar.n + advance)
             self._bar.set_postfix_str(self.counts(), refresh=False)
             if advance:
-                self._bar.update(advance)
-            else:
-                self._bar.refresh()
+                self._bar.n += advance
+            self._draw()
+
+    def _draw(self) -> None:
+        """Draw the bar (caller holds the lock); off a terminal at most once per interval."""
+        now = time.monotonic()
+        if self.interactive or now - self._last_draw >= self._interval:
+            self._bar.refresh()
+            self._last_draw = now
 
     def _tick(self) -> None:
-        while not self._stop.wait(TICK_S):
+        interval = TICK_S if self.interactive else FILE_INTERVAL_S
+        while not self._stop.wait(interval):
             with self._lock:
-                self._bar.refresh()
+                self._draw()
 
     def close(self) -> None:
         self._stop.set()
         if self._ticker is not None:
             self._ticker.join(timeout=2 * TICK_S)
-        self._bar.close()
+        self._bar.close()  # draws the final state, also off a terminal

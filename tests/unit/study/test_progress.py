@@ -38,9 +38,14 @@ def test_total_is_an_estimate_while_planning_then_exact():
     bar.close()
 
 
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
 def test_elapsed_time_ticks_without_finished_tasks(monkeypatch):
     monkeypatch.setattr(progress_module, "TICK_S", 0.05)
-    stream = io.StringIO()
+    stream = _Terminal()
     monkeypatch.setattr(progress_module.sys, "stderr", stream)
     bar = StudyProgress(enabled=True, expected_tribo=4)
     bar.planned("msk", 1)
@@ -49,3 +54,22 @@ def test_elapsed_time_ticks_without_finished_tasks(monkeypatch):
     text = stream.getvalue()
     assert "[00:00]" in text and "[00:01]" in text
     assert "(planning the rest)" in text
+
+
+def test_off_a_terminal_the_bar_draws_at_most_once_per_interval_and_at_the_end(monkeypatch):
+    """A cluster job's log: not a line per second or per task, but one per interval."""
+    monkeypatch.setattr(progress_module, "TICK_S", 0.01)
+    monkeypatch.setattr(progress_module, "FILE_INTERVAL_S", 0.5)
+    stream = io.StringIO()
+    monkeypatch.setattr(progress_module.sys, "stderr", stream)
+    bar = StudyProgress(enabled=True, expected_tribo=0)
+    bar.planned("msk", 200)
+    start = time.monotonic()
+    for _ in range(130):  # a task every 10 ms for 1.3 s
+        bar.finished("msk")
+        time.sleep(0.01)
+    elapsed = time.monotonic() - start
+    bar.close()
+    draws = [line for line in stream.getvalue().replace("\r", "\n").split("\n") if "tasks" in line]
+    assert 2 <= len(draws) <= elapsed / 0.5 + 3, draws
+    assert "130/200" in draws[-1]
