@@ -50,6 +50,7 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
+    from kneetribo.io.cycle_files import read_stage1_cycle
     from kneetribo.msk.knee.contact_paths import contact_compartment_inputs
     from kneetribo.msk.knee.contact_split import (
         ReactionFrameMap,
@@ -57,9 +58,8 @@ def main() -> None:
         solve_contact_cycle,
     )
     from kneetribo.msk.knee.equilibrium import KneeEquilibrium
-    from kneetribo.pipeline import KneeReactionCycle
 
-    reaction = KneeReactionCycle.from_msk_netcdf(args.cycle)
+    reaction = read_stage1_cycle(args.cycle)
     fmap = (ReactionFrameMap.from_scaled_model(args.model, side=reaction.side)
             if args.model else ReactionFrameMap(side=reaction.side))
     frames = None

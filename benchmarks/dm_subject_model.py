@@ -158,13 +158,14 @@ def tribo_ratios(nc: Path) -> dict:
     materials, lubricant, roughness; DM's implant from its STLs): per compartment the
     largest total pressure and the solid-friction impulse, and the lateral/medial ratios the
     paper's conclusions rest on (pressure, friction: 0.70-0.75 in the paper)."""
-    from kneetribo.pipeline import KneeReactionCycle, KneeTriboChain
+    from kneetribo.io.cycle_files import read_stage1_cycle
+    from kneetribo.pipeline import KneeTriboChain
     from kneetribo.stages.implant import ImplantGeometry
 
     implant = data_root() / "grand-challenge-dm" / "implant"
     chain = KneeTriboChain(ImplantGeometry.from_stl(implant / "femoral_component_contact.stl",
                                                    implant / "tibial_insert_contact.stl"))
-    result = chain.run_cycle(KneeReactionCycle.from_msk_netcdf(nc))
+    result = chain.run_cycle(read_stage1_cycle(nc))
     out = {}
     for c, r in result.tribo.items():
         s = r.solution.summary

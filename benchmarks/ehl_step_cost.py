@@ -80,11 +80,11 @@ def _child(
         stage = dataclasses.replace(stage, roughness_rms_m=roughness)
     cases["gait"] = lambda: stage.run(cycle, GAIT_CONTACT_LENGTH_M)
     if cycle_file and cavitation == "penalty":
-        from kneetribo.pipeline import KneeReactionCycle
+        from kneetribo.io.cycle_files import read_stage1_cycle
         from kneetribo.study.config import example_study_path, load_study
 
         chain = load_study(example_study_path()).chain()
-        inputs = chain.compartment_inputs(KneeReactionCycle.from_msk_netcdf(cycle_file))
+        inputs = chain.compartment_inputs(read_stage1_cycle(cycle_file))
         cases["dm_medial"] = lambda: chain.run_compartment(inputs, "medial")
     timings, arrays = {}, {}
     for name, run in cases.items():

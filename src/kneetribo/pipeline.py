@@ -10,7 +10,8 @@ their data start:
 - :meth:`KneeTriboChain.compartment_inputs` — a knee joint reaction and kinematics (stage 1
   output, or another tool's) to both compartments' loads and surface velocities (stage 2);
 - :meth:`KneeTriboChain.run_compartment` — one compartment's loads and velocities ("bring
-  your own loads", e.g. exported from AnyBody, read by :meth:`CompartmentInputs.from_csv`)
+  your own loads", e.g. exported from AnyBody, read by
+  :func:`kneetribo.io.cycle_files.read_loads_csv`)
   through the transient mixed-EHL solver (stage 3);
 - :meth:`KneeTriboChain.run_cycle` — stages 2 and 3 for one cycle, both compartments,
   returning a :class:`ChainCycleResult`.
@@ -31,270 +32,22 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from kneetribo.cycles import COMPARTMENTS, CompartmentCycle
+from kneetribo.cycles import (
+    COMPARTMENTS,
+    CompartmentCycle,
+    CompartmentInputs,
+    KneeReactionCycle,
+)
 from kneetribo.errors import InputError
 from kneetribo.parameters import NUMERICS
 from kneetribo.physics import contact_kinematics as ck
 from kneetribo.physics.load_split import split_medial_lateral
 from kneetribo.stages.implant import ImplantGeometry
 from kneetribo.stages.tribo import TriboContactResult, TriboContactStage
-
-#: The clinical pose of the femur in the tibia's knee frame, as keyword names of
-#: :func:`kneetribo.physics.contact_kinematics.knee_pose_from_clinical` (flexion first).
-POSE_KEYS = (
-    "flexion_angle_rad",
-    "adduction_rad",
-    "internal_rotation_rad",
-    "anterior_m",
-    "superior_m",
-    "lateral_m",
-)
-
-#: Column names of the bring-your-own-loads CSV (one row per time sample).
-LOADS_CSV_COLUMNS = ("time_s",) + tuple(
-    f"{c}_{q}" for c in COMPARTMENTS for q in ("load_N", "u_fem_m_per_s", "u_tib_m_per_s")
-)
-
-
-# ------------------------------------------------------------------------------------------
-# data objects
-
-
-@dataclass(frozen=True)
-class KneeReactionCycle:
-    """Stage-1 output for one gait cycle: the knee joint reaction and the knee pose.
-
-    Attributes
-    ----------
-    time_s : numpy.ndarray, shape (n,)
-        Sample times, heel strike to heel strike [s].
-    force_N : numpy.ndarray, shape (n, 3)
-        Force of the femur on the tibia, tibia frame (x anterior, y superior, z right) [N].
-    moment_Nm : numpy.ndarray, shape (n, 3)
-        Moment of the femur on the tibia about the knee centre, tibia frame [N·m].
-    side : {"right", "left"}
-    body_mass_kg : float
-    pose : dict of str to numpy.ndarray
-        The clinical pose (:data:`POSE_KEYS`; rad and m) at ``time_s``.
-    source : str
-        Where the cycle comes from (file, cycle number).
-    contact_force_N : dict of str to numpy.ndarray, optional
-        Per compartment (``medial``, ``lateral``) the contact force vector on the insert at
-        ``time_s``, shape (n, 3) [N], when stage 1 ran the force-dependent knee
-        (``MskSettings.knee_model = "force-dependent"``); stage 2 then uses ``|F|`` instead
-        of the free-body split.
-    contact_converged : numpy.ndarray, optional
-        Per sample, whether the contact equilibrium converged.
-    contact_velocity_m_per_s : dict of str to numpy.ndarray, optional
-        Per compartment ``(n, 2)``: the femoral and tibial surface velocities from the
-        centre-of-pressure paths of the contact (``u_fem``, ``u_tib``, positive anterior;
-        :func:`kneetribo.msk.knee.contact_paths.contact_velocities`) [m/s]; stage 2 uses them
-        instead of the single-circle rolling model.
-    contact_cop_ap_m : dict of str to numpy.ndarray, optional
-        Per compartment the centre of pressure along the tibia's anterior axis from the
-        insert origin [m] (the contact path on the insert, for the wear map).
-    contact_ie_rotation_rad : numpy.ndarray, optional
-        The solved internal rotation of DM's knee (``contact_knee_rot_r_rad`` of the cycle
-        file) at ``time_s``: the secondary kinematics for cross-shear
-        (:class:`kneetribo.stages.wear.CrossShearKinematics`).
-    """
-
-    time_s: np.ndarray
-    force_N: np.ndarray
-    moment_Nm: np.ndarray
-    side: str
-    body_mass_kg: float
-    pose: dict[str, np.ndarray]
-    source: str = ""
-    contact_force_N: dict[str, np.ndarray] | None = None
-    contact_converged: np.ndarray | None = None
-    contact_velocity_m_per_s: dict[str, np.ndarray] | None = None
-    contact_cop_ap_m: dict[str, np.ndarray] | None = None
-    contact_ie_rotation_rad: np.ndarray | None = None
-
-    @property
-    def knee_split(self) -> str:
-        """``"contact"`` when the cycle carries contact loads, else ``"free-body"``."""
-        return "free-body" if self.contact_force_N is None else "contact"
-
-    def __post_init__(self) -> None:
-        n = len(self.time_s)
-        if n < 3 or np.any(np.diff(self.time_s) <= 0):
-            raise InputError(f"{self.source}: time must increase strictly over ≥ 3 samples")
-        for name in ("force_N", "moment_Nm"):
-            if np.shape(getattr(self, name)) != (n, 3):
-                raise InputError(f"{self.source}: {name} must have shape ({n}, 3)")
-        missing = [k for k in POSE_KEYS if k not in self.pose]
-        if missing:
-            raise InputError(f"{self.source}: knee pose lacks {', '.join(missing)}")
-        if not self.body_mass_kg > 0:
-            raise InputError(f"{self.source}: body mass must be positive [kg]")
-
-    @classmethod
-    def from_msk_netcdf(cls, path: str | os.PathLike) -> KneeReactionCycle:
-        """Read a per-cycle file of :func:`kneetribo.msk.pipeline.run_msk`."""
-        import xarray as xr
-
-        path = Path(path)
-        try:
-            with xr.open_dataset(path) as ds:
-                ds = ds.load()
-        except (OSError, ValueError) as exc:
-            raise InputError(f"{path}: cannot read the stage-1 cycle file ({exc})") from None
-        needed = [f"knee_force_{a}" for a in "xyz"] + [f"knee_pose_{k}" for k in POSE_KEYS]
-        missing = [v for v in needed + ["time_s"] if v not in ds]
-        if missing:
-            raise InputError(
-                f"{path}: not a stage-1 cycle file of this kneetribo version: lacks "
-                f"{', '.join(missing)} (rerun `kneetribo msk`)"
-            )
-        return cls(
-            time_s=ds["time_s"].values,
-            force_N=np.column_stack([ds[f"knee_force_{a}"].values for a in "xyz"]),
-            moment_Nm=np.column_stack([ds[f"knee_moment_{a}"].values for a in "xyz"]),
-            side=str(ds.attrs["side"]),
-            body_mass_kg=float(ds.attrs["mass_kg"]),
-            pose={k: ds[f"knee_pose_{k}"].values for k in POSE_KEYS},
-            source=f"{path} (cycle {ds.attrs.get('cycle', '?')})",
-            **_contact_loads(ds),
-        )
-
-
-def _contact_loads(ds) -> dict:
-    """The contact split of a stage-1 cycle file, when it has one (keyword arguments)."""
-    names = [f"contact_force_{c}_{a}_N" for c in COMPARTMENTS for a in "xyz"]
-    if not all(n in ds for n in names):
-        return {}
-    force = {
-        c: np.column_stack([ds[f"contact_force_{c}_{a}_N"].values for a in "xyz"])
-        for c in COMPARTMENTS
-    }
-    converged = ds["contact_converged"].values > 0.5 if "contact_converged" in ds else None
-    rotation = ds["contact_knee_rot_r_rad"].values if "contact_knee_rot_r_rad" in ds else None
-    out = {"contact_force_N": force, "contact_converged": converged,
-           "contact_ie_rotation_rad": rotation}
-    speeds = [f"contact_{w}_{c}_m_per_s" for c in COMPARTMENTS for w in ("u_fem", "u_tib")]
-    if all(n in ds for n in speeds):
-        out["contact_velocity_m_per_s"] = {
-            c: np.column_stack([ds[f"contact_{w}_{c}_m_per_s"].values
-                                for w in ("u_fem", "u_tib")])
-            for c in COMPARTMENTS
-        }
-    if all(f"contact_cop_ap_{c}_m" in ds for c in COMPARTMENTS):
-        out["contact_cop_ap_m"] = {c: ds[f"contact_cop_ap_{c}_m"].values for c in COMPARTMENTS}
-    return out
-
-
-@dataclass(frozen=True)
-class CompartmentInputs:
-    """Stage-2 output for one cycle: both compartments' loads and surface velocities.
-
-    Attributes
-    ----------
-    medial, lateral : CompartmentCycle
-        Contact force [N] and femoral/tibial surface velocities [m/s] (positive anterior).
-    knee_force_total_N : numpy.ndarray
-        Sum of the two compartment forces before any floor was applied [N].
-    body_mass_kg : float or None
-    lift_off_fraction : dict
-        Per compartment, the fraction of samples whose force was below the load floor
-        ``minimum_load_N`` (a split that put the compartment in tension, or a given load
-        under the floor) and was raised to it: stage 3 ran those samples at the floor.
-    source : str
-    knee_split : str
-        Where the loads come from: ``"free-body"`` (the reaction split over the condyle
-        spacing), ``"contact"`` (stage 1's contact split on DM's implant knee) or ``"given"``
-        (read or built elsewhere).
-    contact_ap_m : dict of str to numpy.ndarray, optional
-        Per compartment, the contact point's AP position on the insert (tibia frame) at
-        ``time_s`` [m], from stage 2's kinematics; None for given loads.
-    ie_rotation_rad : numpy.ndarray, optional
-        The femur's internal–external rotation on the insert at ``time_s`` [rad] when the
-        cycle carries secondary kinematics (the contact split), for cross-shear.
-    """
-
-    medial: CompartmentCycle
-    lateral: CompartmentCycle
-    knee_force_total_N: np.ndarray
-    body_mass_kg: float | None = None
-    lift_off_fraction: dict[str, float] = field(default_factory=dict)
-    source: str = ""
-    knee_split: str = "given"
-    contact_ap_m: dict[str, np.ndarray] | None = None
-    ie_rotation_rad: np.ndarray | None = None
-
-    def compartment(self, name: str) -> CompartmentCycle:
-        """The named compartment's cycle."""
-        if name not in COMPARTMENTS:
-            raise InputError(f"compartment must be one of {COMPARTMENTS}, not {name!r}")
-        return getattr(self, name)
-
-    @property
-    def time_s(self) -> np.ndarray:
-        return self.medial.time_s
-
-    @classmethod
-    def from_csv(
-        cls,
-        path: str | os.PathLike,
-        body_mass_kg: float | None = None,
-        minimum_load_N: float = NUMERICS["minimum_load_N"],
-    ):
-        """Read a bring-your-own-loads CSV (columns :data:`LOADS_CSV_COLUMNS`, any order).
-
-        Loads below ``minimum_load_N`` (the chain's floor; give the chain's own value when it
-        is not the default) are raised to it, as stage 3 runs them, and counted per
-        compartment in :attr:`lift_off_fraction`; ``knee_force_total_N`` is the sum of the
-        loads as read.
-
-        Raises
-        ------
-        InputError
-            Naming the file, row (header = row 1) and column for a missing column, a
-            non-number, a non-increasing time or a negative load.
-        """
-        from kneetribo.io.contact_inputs import read_numeric_columns
-
-        path = Path(path)
-        data = read_numeric_columns(path, LOADS_CSV_COLUMNS, min_rows=3)
-        t = data["time_s"]
-        cycles, lifted = {}, {}
-        for c in COMPARTMENTS:
-            load = data[f"{c}_load_N"]
-            neg = np.flatnonzero(load < 0)
-            if neg.size:
-                raise InputError(
-                    f"{path}, row {neg[0] + 2}, column {c}_load_N: a contact force cannot be "
-                    f"negative ({load[neg[0]]:g} N)"
-                )
-            cycles[c], lifted[c] = CompartmentCycle(
-                t, load, data[f"{c}_u_fem_m_per_s"], data[f"{c}_u_tib_m_per_s"]
-            ).with_load_floor(minimum_load_N)
-        return cls(
-            medial=cycles["medial"],
-            lateral=cycles["lateral"],
-            knee_force_total_N=data["medial_load_N"] + data["lateral_load_N"],
-            body_mass_kg=body_mass_kg,
-            lift_off_fraction=lifted,
-            source=str(path),
-        )
-
-    def to_csv(self, path: str | os.PathLike) -> Path:
-        """Write the bring-your-own-loads CSV that :meth:`from_csv` reads."""
-        from kneetribo.io.atomic import atomic_write_text
-
-        cols = [self.time_s]
-        for c in COMPARTMENTS:
-            cyc = self.compartment(c)
-            cols += [cyc.load_N, cyc.u_fem_m_per_s, cyc.u_tib_m_per_s]
-        lines = [",".join(LOADS_CSV_COLUMNS)]
-        lines += [",".join(f"{v:.10g}" for v in row) for row in np.column_stack(cols)]
-        return atomic_write_text(Path(path), "\n".join(lines) + "\n")
 
 
 @dataclass(frozen=True)
@@ -367,7 +120,7 @@ class KneeTriboChain:
         (``grf_file``, ``external_loads_file``, ``static_trc``, ``height_m``, …) and
         ``cache_dir`` of :func:`kneetribo.msk.pipeline.run_msk`. The per-cycle files it
         writes are read back, so the result is the same as from a later
-        :meth:`KneeReactionCycle.from_msk_netcdf`.
+        :func:`kneetribo.io.cycle_files.read_stage1_cycle`.
         """
         from kneetribo.msk.pipeline import MskSettings, inputs_from_options, run_msk
 
@@ -377,7 +130,9 @@ class KneeTriboChain:
             run["progress"] = progress
         inputs, ground = inputs_from_options(trial_trc=trial, mass_kg=mass_kg, **msk_options)
         result = run_msk(inputs, ground, out_dir=out_dir, settings=settings, **run)
-        return [KneeReactionCycle.from_msk_netcdf(p) for p in result.cycle_files()]
+        from kneetribo.io.cycle_files import read_stage1_cycle
+
+        return [read_stage1_cycle(p) for p in result.cycle_files()]
 
     # ---------------------------------------------------------------- stage 2
 

@@ -19,9 +19,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from kneetribo.cycles import POSE_KEYS, KneeReactionCycle
 from kneetribo.msk.knee.contact_split import ReactionFrameMap, solve_contact_cycle
 from kneetribo.msk.knee.equilibrium import KneeEquilibrium, TibiaLoad
-from kneetribo.pipeline import POSE_KEYS, KneeReactionCycle
 
 pytestmark = pytest.mark.slow
 

@@ -69,7 +69,8 @@ def test_every_frame_converged_or_is_listed(stage1):
 def test_medial_share_and_stage3_friction_ratio(stage1):
     import xarray as xr
 
-    from kneetribo.pipeline import KneeReactionCycle
+    from kneetribo.cycles import KneeReactionCycle
+    from kneetribo.io.cycle_files import read_stage1_cycle
     from kneetribo.study.config import example_study_path, load_study
 
     out, summary = stage1
@@ -83,7 +84,7 @@ def test_medial_share_and_stage3_friction_ratio(stage1):
     assert share[first] > 0.55
 
     chain = load_study(example_study_path()).chain("right")
-    contact = KneeReactionCycle.from_msk_netcdf(path)
+    contact = read_stage1_cycle(path)
     assert contact.knee_split == "contact"
     free = KneeReactionCycle(**{**contact.__dict__, "contact_force_N": None,
                                 "contact_converged": None})
@@ -106,18 +107,18 @@ def test_medial_share_and_stage3_friction_ratio(stage1):
 def test_muscle_coupled_frames_close_the_flexion_equation(stage1, shared_data, tmp_path):
     """The experimental muscle coupling on two stance frames of the same cycle: the knee's
     flexion equation closes, the hip and ankle equations are kept, and the muscles change."""
+    from kneetribo.io.cycle_files import read_stage1_cycle
     from kneetribo.msk.knee.contact_split import ReactionFrameMap
     from kneetribo.msk.knee.equilibrium import KneeEquilibrium
     from kneetribo.msk.knee.force_dependent_knee import MuscleCycle, solve_force_dependent_cycle
     from kneetribo.msk.knee.muscle_levers import MuscleLeverEvaluator
-    from kneetribo.pipeline import KneeReactionCycle
 
     out, summary = stage1
     cache = out.parent / "cache"
     model = next(cache.glob("scale-*/subject.osim"))
     so = next(p for p in cache.glob("so-*") if (p / "so_StaticOptimization_force.sto").is_file())
     cycle = next(iter(summary["contact_split"]["cycles"]))
-    reaction = KneeReactionCycle.from_msk_netcdf(out / cycle)
+    reaction = read_stage1_cycle(out / cycle)
     levers = MuscleLeverEvaluator(model, next(cache.glob("ik-*/ik.mot")))
     muscles = MuscleCycle.from_static_optimization(
         so / "so_StaticOptimization_force.sto", so / "so_StaticOptimization_activation.sto",

@@ -33,6 +33,7 @@ import pytest
 
 from kneetribo.msk.knee.equilibrium import KneeEquilibrium, TibiaLoad, _transform
 from kneetribo.msk.knee.generalized_forces import wrench_generalized_forces
+from kneetribo.msk.knee.sweep import solve_sweep
 
 pytestmark = pytest.mark.slow
 
@@ -51,7 +52,8 @@ def knee(shared_data, tmp_path_factory):
 @pytest.fixture(scope="module")
 def sweep(knee):
     t0 = time.perf_counter()
-    out = knee.sweep("knee_flex_r", np.radians(ANGLES_DEG), load=TibiaLoad.compressive(LOAD_N))
+    out = solve_sweep(knee, "knee_flex_r", np.radians(ANGLES_DEG),
+                      load=TibiaLoad.compressive(LOAD_N))
     print(f"\nsweep {ANGLES_DEG}: {time.perf_counter() - t0:.1f} s")
     for v, r in zip(ANGLES_DEG, out.results, strict=True):
         print(f"{v:5.1f} deg  {r.report.summary()}  CoP AP med "

@@ -7,12 +7,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from kneetribo.cycles import POSE_KEYS, CompartmentInputs, KneeReactionCycle
 from kneetribo.errors import InputError
 from kneetribo.examples import gait_like_cycle
+from kneetribo.io.cycle_files import read_loads_csv, write_loads_csv
 from kneetribo.pipeline import (
-    POSE_KEYS,
-    CompartmentInputs,
-    KneeReactionCycle,
     KneeTriboChain,
     cycle_percent_summary,
 )
@@ -122,7 +121,7 @@ def test_loads_read_below_the_floor_are_floored_and_counted_as_lift_off(tmp_path
     for i, (med, lat) in enumerate([(500, 0), (600, 10), (700, 30), (800, 5)]):
         rows.append(f"{0.1 * i},{med},0.05,0.01,{lat},0.05,0.01")
     path.write_text("\n".join(rows) + "\n")
-    inputs = CompartmentInputs.from_csv(path, minimum_load_N=20.0)
+    inputs = read_loads_csv(path, minimum_load_N=20.0)
     assert inputs.lift_off_fraction == {"medial": 0.0, "lateral": 0.75}
     np.testing.assert_array_equal(inputs.lateral.load_N, [20.0, 20.0, 30.0, 20.0])
     np.testing.assert_array_equal(inputs.knee_force_total_N, [500, 610, 730, 805])  # as read
@@ -139,8 +138,8 @@ def test_side_mismatch_and_bad_reaction_are_input_errors():
 def test_loads_csv_round_trip_and_errors(tmp_path):
     m, lat = gait_like_cycle(samples=21), gait_like_cycle(samples=21, peak_load_N=1500.0)
     inputs = CompartmentInputs(m, lat, m.load_N + lat.load_N)
-    path = inputs.to_csv(tmp_path / "loads.csv")
-    back = CompartmentInputs.from_csv(path, body_mass_kg=70.0)
+    path = write_loads_csv(inputs, tmp_path / "loads.csv")
+    back = read_loads_csv(path, body_mass_kg=70.0)
     np.testing.assert_allclose(back.lateral.load_N, lat.load_N, rtol=1e-9)
     np.testing.assert_allclose(back.medial.u_tib_m_per_s, m.u_tib_m_per_s, rtol=1e-9)
 
@@ -148,11 +147,11 @@ def test_loads_csv_round_trip_and_errors(tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text("\n".join([lines[0], lines[1], lines[2].replace(",", ",x", 1), *lines[3:]]))
     with pytest.raises(InputError, match=r"bad.csv, row 3, column medial_load_N"):
-        CompartmentInputs.from_csv(bad)
+        read_loads_csv(bad)
     missing = tmp_path / "missing.csv"
     missing.write_text(lines[0].replace("lateral_u_tib_m_per_s", "lateral_u_tib") + "\n")
     with pytest.raises(InputError, match="missing column.*lateral_u_tib_m_per_s"):
-        CompartmentInputs.from_csv(missing)
+        read_loads_csv(missing)
 
 
 def test_percent_summary_is_nan_where_a_stopped_run_did_not_reach():

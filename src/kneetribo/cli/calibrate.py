@@ -40,13 +40,14 @@ _common = option_group(
 def _chain_and_inputs(loads_csv, study_file, kwargs):
     """The chain of --study (or the defaults: the paper's implant and parameter sets) with
     the flags applied, and the cycle to run."""
+    from kneetribo.cycles import CompartmentInputs
     from kneetribo.examples import gait_like_cycle
-    from kneetribo.pipeline import CompartmentInputs
+    from kneetribo.io.cycle_files import read_loads_csv
 
     study = load_chain_study(study_file, pop_chain_values(kwargs, _FLAGS))
     chain = study.chain()
     if loads_csv is not None:
-        inputs = CompartmentInputs.from_csv(loads_csv, minimum_load_N=chain.minimum_load_N)
+        inputs = read_loads_csv(loads_csv, minimum_load_N=chain.minimum_load_N)
     else:
         medial = gait_like_cycle(peak_load_N=2200.0)
         lateral = gait_like_cycle(peak_load_N=1500.0)

@@ -340,28 +340,6 @@ def normalise_cycle(
     )
 
 
-def mean_sd(cycles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and sample standard deviation over cycles (axis 0).
-
-    Parameters
-    ----------
-    cycles : ndarray, shape (n_cycles, n_points, ...)
-
-    Returns
-    -------
-    mean, sd : ndarray, shape (n_points, ...)
-        ``sd`` uses ``ddof=1`` (an estimate of the population SD from the sampled cycles); it
-        is NaN for a single cycle, where it is undefined.
-    """
-    cycles = np.asarray(cycles, dtype=float)
-    if cycles.ndim < 2 or cycles.shape[0] == 0:
-        raise ValueError("cycles must have shape (n_cycles, n_points, ...) with n_cycles >= 1")
-    mean = np.mean(cycles, axis=0)
-    if cycles.shape[0] == 1:
-        return mean, np.full_like(mean, np.nan)
-    return mean, np.std(cycles, axis=0, ddof=1)
-
-
 def body_weight_n(mass_kg: float, gravity_m_s2: float = STANDARD_GRAVITY_M_S2) -> float:
     """Body weight [N] of a subject of mass ``mass_kg``.
 

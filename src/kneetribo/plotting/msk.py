@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from kneetribo.cycles import mean_sd
 from kneetribo.io.atomic import atomic_write
-from kneetribo.msk.gait_cycles import mean_sd
 
 _DPI = 120
 

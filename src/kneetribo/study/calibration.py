@@ -101,7 +101,7 @@ def calibrate_asperities(
     chain : kneetribo.pipeline.KneeTriboChain
         Implant, materials, lubricant, roughness and solver settings (its asperity set is
         replaced by each trial set).
-    inputs : kneetribo.pipeline.CompartmentInputs
+    inputs : kneetribo.cycles.CompartmentInputs
         The gait cycle to fit on.
     compartment : {"medial", "lateral"}
     target : CalibrationTarget

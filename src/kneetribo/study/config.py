@@ -385,9 +385,9 @@ def _read_as(kind: str, path: Path) -> None:
 
             read_external_loads(path)
         elif kind == "loads_csv":
-            from kneetribo.pipeline import CompartmentInputs
+            from kneetribo.io.cycle_files import read_loads_csv
 
-            CompartmentInputs.from_csv(path)
+            read_loads_csv(path)
         elif kind == "osim":
             _read_xml(path, root="OpenSimDocument")
         elif kind == "asperity_sets":

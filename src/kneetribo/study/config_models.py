@@ -28,7 +28,7 @@ class TrialConfig(_Strict):
 
     Exactly one of ``markers`` (a ``.trc`` walking trial), ``compartment_loads`` (a
     bring-your-own-loads CSV, one gait cycle, columns
-    :data:`kneetribo.pipeline.LOADS_CSV_COLUMNS`) or ``knee_reaction`` (per-cycle files of
+    :data:`kneetribo.cycles.LOADS_CSV_COLUMNS`) or ``knee_reaction`` (per-cycle files of
     ``kneetribo msk``) is given.
     """
 

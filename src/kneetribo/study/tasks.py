@@ -384,12 +384,9 @@ def execute_tribo_task(task: TriboTask) -> dict:
     """
     import xarray as xr
 
+    from kneetribo.io.cycle_files import read_loads_csv, read_stage1_cycle
     from kneetribo.io.results import write_netcdf_atomic
-    from kneetribo.pipeline import (
-        CompartmentInputs,
-        KneeReactionCycle,
-        cycle_percent_summary,
-    )
+    from kneetribo.pipeline import cycle_percent_summary
 
     task.key.check_code()
     state, stored = _stored_result(task)
@@ -401,9 +398,9 @@ def execute_tribo_task(task: TriboTask) -> dict:
     start = time.perf_counter()
     chain = task.chain
     if task.source_kind == "knee_reaction":
-        inputs = chain.compartment_inputs(KneeReactionCycle.from_msk_netcdf(task.source_path))
+        inputs = chain.compartment_inputs(read_stage1_cycle(task.source_path))
     else:
-        inputs = CompartmentInputs.from_csv(
+        inputs = read_loads_csv(
             task.source_path, body_mass_kg=task.body_mass_kg, minimum_load_N=chain.minimum_load_N
         )
     result = chain.run_compartment(

@@ -97,15 +97,6 @@ def test_normalise_cycle_is_exact_for_linear_signals_and_checks_coverage():
         gc.normalise_cycle(time, values, 1.5, 2.5)
 
 
-def test_mean_sd():
-    cycles = np.array([[1.0, 2.0], [3.0, 2.0], [5.0, 2.0]])
-    mean, sd = gc.mean_sd(cycles)
-    np.testing.assert_allclose(mean, [3.0, 2.0])
-    np.testing.assert_allclose(sd, [2.0, 0.0])  # sample SD (ddof=1)
-    _, sd_single = gc.mean_sd(cycles[:1])
-    assert np.all(np.isnan(sd_single))
-
-
 def test_body_weight_normalisation():
     assert gc.body_weight_n(70.0) == pytest.approx(686.4655)
     np.testing.assert_allclose(gc.to_body_weight(np.array([686.4655, 1372.931]), 70.0), [1.0, 2.0])

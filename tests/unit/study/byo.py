@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from kneetribo.cycles import CompartmentInputs
 from kneetribo.examples import gait_like_cycle
-from kneetribo.pipeline import CompartmentInputs
+from kneetribo.io.cycle_files import write_loads_csv
 
 IMPLANT = """
 [implant]
@@ -34,7 +35,7 @@ def write_cycles(folder: Path, peaks_N: list[float]) -> list[str]:
         medial = gait_like_cycle(samples=101, cycle_duration_s=1.1, peak_load_N=peak)
         lateral = gait_like_cycle(samples=101, cycle_duration_s=1.1, peak_load_N=0.7 * peak)
         inputs = CompartmentInputs(medial, lateral, medial.load_N + lateral.load_N)
-        inputs.to_csv(folder / f"cycle{k}.csv")
+        write_loads_csv(inputs, folder / f"cycle{k}.csv")
         names.append(f"cycle{k}.csv")
     return names
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from kneetribo.pipeline import CompartmentInputs
+from kneetribo.io.cycle_files import read_loads_csv
 from kneetribo.study.config import load_study
 from kneetribo.study.runner import run_study
 
@@ -33,7 +33,7 @@ def test_dataset_holds_every_task_on_the_cycle_axis(tmp_path):
     assert np.all(np.isnan(ds["max_total_pressure_Pa"].sel(subject="B", cycle=2)))
     assert ds["tribo_completed"].sel(subject="B").values.tolist() == [[1, 1], [-2, -2]]
     # inputs come through unchanged: the CSV's loads at the cycle points
-    csv = CompartmentInputs.from_csv(tmp_path / "cycle2.csv")
+    csv = read_loads_csv(tmp_path / "cycle2.csv")
     np.testing.assert_allclose(
         ds["contact_load_N"].sel(subject="A", cycle=2, compartment="lateral"),
         csv.lateral.load_N,

@@ -73,7 +73,7 @@ def contact_velocities(result: ContactSplitCycle, cutoff_hz: float | None = 6.0)
 
 def contact_compartment_inputs(chain, reaction, result: ContactSplitCycle, *,
                                velocities: str = "contact"):
-    """Stage-2 :class:`~kneetribo.pipeline.CompartmentInputs` with the loads from the contact.
+    """Stage-2 :class:`~kneetribo.cycles.CompartmentInputs` with the loads from the contact.
 
     Loads: ``|F|`` of each compartment's contact force (all frames of the cycle must have
     been solved; non-converged frames are used as solved — check
@@ -82,8 +82,7 @@ def contact_compartment_inputs(chain, reaction, result: ContactSplitCycle, *,
     ``"kinematic"``, the chain's own ones from the knee pose and the condyle radii. Loads
     below the chain's floor are raised to it and counted in ``lift_off_fraction``.
     """
-    from kneetribo.cycles import CompartmentCycle
-    from kneetribo.pipeline import CompartmentInputs
+    from kneetribo.cycles import CompartmentCycle, CompartmentInputs
 
     if len(result.frames) != len(reaction.time_s) or np.any(
             result.frames != np.arange(len(reaction.time_s))):

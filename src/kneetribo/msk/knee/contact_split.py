@@ -394,7 +394,7 @@ def solve_contact_cycle(
     ----------
     knee : KneeEquilibrium
         DM's knee (:meth:`KneeEquilibrium.from_dm`).
-    reaction : kneetribo.pipeline.KneeReactionCycle
+    reaction : kneetribo.cycles.KneeReactionCycle
         The stage-1 cycle (force and moment of the femur on the tibia, knee pose).
     frames : sequence of int, optional
         Frames to solve (default: all), in this order, each warm-started from the previous.

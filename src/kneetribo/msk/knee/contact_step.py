@@ -197,11 +197,11 @@ def _frame_progress(progress, start: float):
 
 def _solve(folder: Path, *, cycle_file: Path, model: Path, settings: MskSettings,
            data_dir: Path, muscles: MuscleInputs | None, progress=None) -> dict:
+    from kneetribo.io.cycle_files import read_stage1_cycle
     from kneetribo.msk.knee.contact_split import ReactionFrameMap, solve_contact_cycle
     from kneetribo.msk.knee.equilibrium import KneeEquilibrium
-    from kneetribo.pipeline import KneeReactionCycle
 
-    reaction = KneeReactionCycle.from_msk_netcdf(cycle_file)
+    reaction = read_stage1_cycle(cycle_file)
     knee = KneeEquilibrium.from_dm(data_dir, folder / "model")
     fmap = ReactionFrameMap.from_scaled_model(
         model, joint=f"walker_knee_{settings.suffix}", side=settings.side)
@@ -252,10 +252,10 @@ def run_contact_step(cache: StepCache, cycle_file: Path, *, model: Path,
                      progress: Callable[[str], None] | None = None) -> ContactStep:
     """Solve (or take from the cache) the force-dependent knee of one cycle file
     (``progress`` gets a line every :data:`PROGRESS_EVERY` frames)."""
-    from kneetribo.pipeline import KneeReactionCycle
+    from kneetribo.io.cycle_files import read_stage1_cycle
 
     data_dir = Path(data_dir) if data_dir is not None else dm_data_dir()
-    reaction = KneeReactionCycle.from_msk_netcdf(cycle_file)
+    reaction = read_stage1_cycle(cycle_file)
     parts = {
         "reaction": _array_digest(reaction.time_s, reaction.force_N, reaction.moment_Nm,
                                   *(reaction.pose[k] for k in sorted(reaction.pose))),

@@ -51,7 +51,6 @@ from kneetribo.msk.knee.generalized_forces import (
     twist_central_difference,
     wrench_generalized_forces,
 )
-from kneetribo.msk.knee.sweep import EquilibriumSweep, solve_sweep
 from kneetribo.physics.elastic_foundation import (
     ContactMesh,
     compartment_masks,
@@ -504,13 +503,3 @@ class KneeEquilibrium:
                                                         strict=True)),
             report=report, evaluation=ev, cop_ap_m=cop_ap, cop_insert_m=cop,
             contact_force_N=force, primary_gf=dict(primary_gf or {}))
-
-    def sweep(self, coordinate: str, values, *, primary: Mapping[str, float] | None = None,
-              load: TibiaLoad | None = None, external=None, extrapolate: bool = True,
-              max_increment: float = float(np.radians(10.0))) -> EquilibriumSweep:
-        """Solve frame after frame along one primary coordinate
-        (:func:`kneetribo.msk.knee.sweep.solve_sweep`: warm starts, continuation over
-        increments above ``max_increment``, one retry of a non-converged frame)."""
-        return solve_sweep(self, coordinate, values, primary=primary, load=load,
-                           external=external, extrapolate=extrapolate,
-                           max_increment=max_increment)

@@ -224,7 +224,7 @@ def solve_force_dependent_cycle(
     ----------
     knee : KneeEquilibrium
         DM's knee (:meth:`KneeEquilibrium.from_dm`).
-    reaction : kneetribo.pipeline.KneeReactionCycle
+    reaction : kneetribo.cycles.KneeReactionCycle
         The stage-1 cycle: the 1-DOF knee's joint reaction (femur on tibia) and pose.
     levers : kneetribo.msk.knee.muscle_levers.MuscleLeverEvaluator
         Moment arms and loads below the knee on the stage-1 model along its IK motion.

@@ -2,8 +2,8 @@
 
 Frame after frame, each warm-started from the previous solution (linear extrapolation of the
 two previous ones), large increments reached through intermediate solves (continuation), a
-non-converged frame retried once without extrapolation: :func:`solve_sweep`, also as
-:meth:`kneetribo.msk.knee.equilibrium.KneeEquilibrium.sweep`.
+non-converged frame retried once without extrapolation: :func:`solve_sweep` (the equilibrium
+does not import this module: no cycle).
 """
 
 from __future__ import annotations

@@ -11,7 +11,9 @@ import pytest
 import xarray as xr
 from pydantic import ValidationError
 
+from kneetribo.cycles import POSE_KEYS
 from kneetribo.errors import InputError
+from kneetribo.io.cycle_files import read_stage1_cycle
 from kneetribo.msk.knee.contact_split import ContactSplitCycle
 from kneetribo.msk.knee.contact_step import (
     ContactStep,
@@ -21,7 +23,7 @@ from kneetribo.msk.knee.contact_step import (
     load_contact_cycle,
 )
 from kneetribo.msk.settings import MskSettings
-from kneetribo.pipeline import POSE_KEYS, KneeReactionCycle, KneeTriboChain
+from kneetribo.pipeline import KneeTriboChain
 from kneetribo.stages.implant import CompartmentGeometry, ImplantGeometry
 from kneetribo.study.config_models import MskConfig
 from kneetribo.variables import VARIABLES
@@ -123,7 +125,7 @@ def test_contact_variables_are_registered_and_the_npz_round_trips(tmp_path):
 def test_stage2_takes_the_contact_loads_from_the_cycle_file(tmp_path):
     path = _cycle_file(tmp_path / "DM_right_cycle1.nc")
     chain = KneeTriboChain(implant=_implant())
-    free = chain.compartment_inputs(KneeReactionCycle.from_msk_netcdf(path))
+    free = chain.compartment_inputs(read_stage1_cycle(path))
     assert free.knee_split == "free-body"
     np.testing.assert_allclose(free.medial.load_N, free.lateral.load_N)  # no moment: even
 
@@ -147,7 +149,7 @@ def test_stage2_takes_the_contact_loads_from_the_cycle_file(tmp_path):
         assert ds["contact_converged"].values[3] == 0
     assert (tmp_path / "DM_right_cycle1.csv").read_text().count("contact_cop_ap_medial_m") == 1
 
-    reaction = KneeReactionCycle.from_msk_netcdf(path)
+    reaction = read_stage1_cycle(path)
     assert reaction.knee_split == "contact" and not reaction.contact_converged[3]
     inputs = chain.compartment_inputs(reaction)
     assert inputs.knee_split == "contact" and "contact split" in inputs.source
