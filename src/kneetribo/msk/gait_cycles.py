@@ -353,11 +353,6 @@ def body_weight_n(mass_kg: float, gravity_m_s2: float = STANDARD_GRAVITY_M_S2) -
     return float(mass_kg) * gravity_m_s2
 
 
-def to_body_weight(force_n: np.ndarray, mass_kg: float) -> np.ndarray:
-    """Force [N] expressed in body weights (dimensionless)."""
-    return np.asarray(force_n, dtype=float) / body_weight_n(mass_kg)
-
-
 @dataclass(frozen=True)
 class StancePeaks:
     """The two stance peaks of a knee-force curve and the mid-stance trough between them.

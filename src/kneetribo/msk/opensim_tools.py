@@ -35,6 +35,7 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -68,22 +69,41 @@ def import_opensim():
 
 
 @contextlib.contextmanager
-def opensim_log(folder: Path, level: str = "warn"):
-    """Send OpenSim's log to ``folder/opensim.log`` while the block runs.
+def console_to(log: Path):
+    """Send what C++ writes on this process's stdout and stderr (OpenSim's console sink, the
+    tools' "MODEL: …" summaries, missing-mesh warnings) to ``log`` while the block runs;
+    Python's own streams are flushed first so that nothing already written is misplaced."""
+    for stream in (sys.stdout, sys.stderr):
+        stream.flush()
+    saved = [os.dup(fd) for fd in (1, 2)]
+    try:
+        with open(log, "ab") as target:
+            for fd in (1, 2):
+                os.dup2(target.fileno(), fd)
+            yield log
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            stream.flush()
+        for fd, copy in zip((1, 2), saved, strict=True):
+            os.dup2(copy, fd)
+            os.close(copy)
 
-    The level applies to the console too (OpenSim has one level for all sinks): "warn" keeps
-    the terminal readable and still records what matters (failed optimiser frames, assembly
-    failures, errors).
+
+@contextlib.contextmanager
+def opensim_log(folder: Path, level: str = "warn"):
+    """Send OpenSim's log to ``folder/opensim.log`` while the block runs, its console output
+    included (:func:`console_to`): the terminal shows kneetribo's own lines only.
+
+    "warn" still records what matters (failed optimiser frames, assembly failures, errors).
     """
     osim = import_opensim()
     log = folder / "opensim.log"
     osim.Logger.removeFileSink()
-    osim.Logger.addFileSink(str(log))
     osim.Logger.setLevelString(level)
     try:
-        yield log
+        with console_to(log):
+            yield log
     finally:
-        osim.Logger.removeFileSink()
         osim.Logger.setLevelString("error")
 
 

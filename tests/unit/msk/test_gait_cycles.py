@@ -99,7 +99,6 @@ def test_normalise_cycle_is_exact_for_linear_signals_and_checks_coverage():
 
 def test_body_weight_normalisation():
     assert gc.body_weight_n(70.0) == pytest.approx(686.4655)
-    np.testing.assert_allclose(gc.to_body_weight(np.array([686.4655, 1372.931]), 70.0), [1.0, 2.0])
     for bad in (0.0, -3.0, float("nan")):
         with pytest.raises(InputError, match="positive"):
             gc.body_weight_n(bad)
