@@ -182,10 +182,8 @@ class KneeTriboChain:
             else:
                 k = getattr(kin, c)
                 u_fem, u_tib = k.u_fem_m_per_s, k.u_tib_m_per_s
-            low = load < self.minimum_load_N
-            lifted[c] = float(np.mean(low))
-            cycles[c] = CompartmentCycle(
-                reaction.time_s, np.maximum(load, self.minimum_load_N), u_fem, u_tib)
+            cycles[c], lifted[c] = CompartmentCycle(
+                reaction.time_s, load, u_fem, u_tib).with_load_floor(self.minimum_load_N)
         velocities = "contact-path" if from_contact else "kinematic"
         return CompartmentInputs(
             medial=cycles["medial"],

@@ -100,10 +100,9 @@ def contact_compartment_inputs(chain, reaction, result: ContactSplitCycle, *,
     for c in COMPARTMENTS:
         load = result.force_magnitude_N(c)
         total = total + load
-        lifted[c] = float(np.mean(load < chain.minimum_load_N))
-        cycles[c] = CompartmentCycle(result.time_s, np.maximum(load, chain.minimum_load_N),
-                                     np.asarray(vel[c][0], dtype=float),
-                                     np.asarray(vel[c][1], dtype=float))
+        cycles[c], lifted[c] = CompartmentCycle(
+            result.time_s, load, np.asarray(vel[c][0], dtype=float),
+            np.asarray(vel[c][1], dtype=float)).with_load_floor(chain.minimum_load_N)
     return CompartmentInputs(medial=cycles["medial"], lateral=cycles["lateral"],
                              knee_force_total_N=total, body_mass_kg=reaction.body_mass_kg,
                              lift_off_fraction=lifted,
