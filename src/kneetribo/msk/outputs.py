@@ -4,7 +4,6 @@ and the run's summary (:class:`MskResult`, also written as JSON)."""
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -293,9 +292,9 @@ def write_cycle_files(stem: Path, variables: dict, percent: np.ndarray, attrs: d
         },
         attrs=attrs,
     )
-    tmp = stem.with_suffix(".nc.tmp")
-    dataset.to_netcdf(tmp)
-    os.replace(tmp, stem.with_suffix(".nc"))
+    from kneetribo.io.results import write_netcdf_atomic
+
+    write_netcdf_atomic(dataset, stem.with_suffix(".nc"))
     header = ["percent", *variables]
     units = ["%", *(v[2]["units"] for v in variables.values())]
     rows = np.column_stack([percent, *(v[1] for v in variables.values())])

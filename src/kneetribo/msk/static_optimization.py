@@ -3,7 +3,6 @@ the optimiser leaves unsolved."""
 
 from __future__ import annotations
 
-import os
 import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -12,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kneetribo.io.atomic import atomic_write_text
 from kneetribo.io.sto import read_sto
 from kneetribo.msk import opensim_tools as ot
 from kneetribo.msk.cache import StepCache, StepResult
@@ -214,9 +214,7 @@ def splice_rows(target: Path, source: Path, times: list[float], tol: float = 1e-
         if match and index:
             rows[index[0]] = (rows[index[0]][0], match[0])
             replaced.append(t)
-    tmp = target.with_suffix(target.suffix + ".tmp")
-    tmp.write_text("\n".join(head + [line for _, line in rows]) + "\n")
-    os.replace(tmp, target)
+    atomic_write_text(target, "\n".join(head + [line for _, line in rows]) + "\n")
     return replaced
 
 
