@@ -3,7 +3,7 @@ worker mid-run: the study completes, every task result is there, and no finished
 computed again.
 
 The scheduler and the workers are separate processes started with Dask's own command line, as
-a user starts them on a cluster (README, "Running studies on a cluster"); the test stops what
+a user starts them on a cluster (docs/results.md, "On a cluster"); the test stops what
 it started.
 """
 
