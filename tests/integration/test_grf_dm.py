@@ -77,7 +77,9 @@ def test_dm_og1_predicted_grf_matches_the_plates(og1, predicted):
 
 @pytest.mark.slow
 def test_bad_inputs_give_input_errors(og1, predicted, tmp_path):
-    from kneetribo.msk import grf_prediction as gp
+    from kneetribo.msk.grf.contact_points import model_contact_points
+    from kneetribo.msk.grf.predict import predict_external_loads
+    from kneetribo.msk.grf.settings import GrfSettings
     from kneetribo.msk.pipeline import TrialInputs, inputs_from_options
 
     result, out = predicted
@@ -91,12 +93,12 @@ def test_bad_inputs_give_input_errors(og1, predicted, tmp_path):
     motion = next((out / "cache").glob("ik-*/ik.mot"))
     # A floor one metre below the feet: no contact point ever comes near it.
     with pytest.raises(InputError, match="no ground contact"):
-        gp.predict_external_loads(
+        predict_external_loads(
             tmp_path,
             model=model,
             motion=motion,
             mass_kg=MASS,
-            settings=gp.GrfSettings(floor_height_m=-1.0),
+            settings=GrfSettings(floor_height_m=-1.0),
         )
     # A model without the left foot's markers: the error names the model file.
     tree = ET.parse(model)
@@ -110,7 +112,7 @@ def test_bad_inputs_give_input_errors(og1, predicted, tmp_path):
     stripped = tmp_path / "no_left_foot_markers.osim"
     tree.write(stripped)
     with pytest.raises(InputError, match=r"no_left_foot_markers\.osim.*left foot"):
-        gp.model_contact_points(stripped)
+        model_contact_points(stripped)
     runner = CliRunner()
     bad = runner.invoke(
         cli, ["grf", "predict", str(og1["trc"]), "--mass", "0", "--out", str(tmp_path / "g.sto")]

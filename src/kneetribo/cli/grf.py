@@ -55,7 +55,7 @@ def predict(trial, mass, out, height, static, subject_model, side, cache, fricti
     Fluit et al. 2014). The output is in OpenSim's ExternalLoads form (force and point in
     ground, applied to calcn_r / calcn_l): pass it to ``kneetribo msk --external-loads``.
     """
-    from kneetribo.msk.grf_prediction import GrfSettings
+    from kneetribo.msk.grf.settings import GrfSettings
     from kneetribo.msk.opensim_tools import OpenSimToolError
     from kneetribo.msk.pipeline import MskSettings, PredictedGrf, TrialInputs, run_grf_prediction
 

@@ -12,7 +12,7 @@ from kneetribo.errors import InputError
 
 
 def _grf_settings(friction: float):
-    from kneetribo.msk.grf_prediction import GrfSettings
+    from kneetribo.msk.grf.settings import GrfSettings
 
     return GrfSettings(friction_coefficient=friction)
 

@@ -10,7 +10,7 @@ Submodules:
   :mod:`~kneetribo.msk.inverse_dynamics`, :mod:`~kneetribo.msk.static_optimization`,
   :mod:`~kneetribo.msk.joint_reaction`, :mod:`~kneetribo.msk.knee_pose` and
   :mod:`~kneetribo.msk.outputs`, each cached (:mod:`~kneetribo.msk.cache`);
-- :mod:`kneetribo.msk.grf_prediction` — ground reactions predicted from kinematics.
+- :mod:`kneetribo.msk.grf` — ground reactions predicted from kinematics.
 
 OpenSim is imported only inside the functions that need it, so importing this package never
 loads OpenSim.

@@ -1,5 +1,5 @@
 """Ground reactions of a trial: measured plates read and checked, or predicted from the IK
-solution (:mod:`kneetribo.msk.grf_prediction`), then written for OpenSim (low-passed) in the
+solution (:mod:`kneetribo.msk.grf`), then written for OpenSim (low-passed) in the
 ``grf`` cache step.
 """
 
@@ -15,8 +15,9 @@ import numpy as np
 from kneetribo.errors import InputError
 from kneetribo.io.external_loads import ExternalLoadsSpec, read_external_loads
 from kneetribo.io.sto import Table, read_sto, write_sto
-from kneetribo.msk import grf_prediction as gp
 from kneetribo.msk.cache import StepCache, StepResult
+from kneetribo.msk.grf.predict import predict_external_loads
+from kneetribo.msk.grf.settings import PREDICTION_VERSION
 from kneetribo.msk.inputs import MeasuredGrf, PredictedGrf
 
 
@@ -78,7 +79,7 @@ def predict_plates(
 ) -> PredictedPlates:
     """Predict the ground reactions along the IK ``motion`` of the scaled ``model``."""
     work = partial(
-        gp.predict_external_loads,
+        predict_external_loads,
         model=model,
         motion=motion,
         mass_kg=mass_kg,
@@ -90,7 +91,7 @@ def predict_plates(
             "model": model,
             "ik": motion,
             "settings": asdict(ground.settings),
-            "version": gp.PREDICTION_VERSION,
+            "version": PREDICTION_VERSION,
         },
         work,
     )

@@ -17,7 +17,7 @@ from typing import Any
 
 from kneetribo.errors import InputError
 from kneetribo.msk import gait_cycles as gc
-from kneetribo.msk.grf_prediction import GrfSettings
+from kneetribo.msk.grf.settings import GrfSettings
 
 
 def _path(value: str | os.PathLike | None) -> Path | None:
@@ -83,7 +83,7 @@ class MeasuredGrf:
 @dataclass(frozen=True)
 class PredictedGrf:
     """No plates: the ground reactions are predicted from the IK solution
-    (:mod:`kneetribo.msk.grf_prediction`; the cycles then come from heel-marker events).
+    (:mod:`kneetribo.msk.grf`; the cycles then come from heel-marker events).
 
     Attributes
     ----------

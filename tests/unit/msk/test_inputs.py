@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from kneetribo.errors import InputError
-from kneetribo.msk.grf_prediction import GrfSettings
+from kneetribo.msk.grf.settings import GrfSettings
 from kneetribo.msk.inputs import MeasuredGrf, PredictedGrf, TrialInputs, inputs_from_options
 
 

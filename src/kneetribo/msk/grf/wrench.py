@@ -1,6 +1,6 @@
 """The wrench the ground must supply and its distribution over contact points (NumPy/SciPy).
 
-See :mod:`kneetribo.msk.grf_prediction` for the method and references.
+See :mod:`kneetribo.msk.grf` for the method and references.
 """
 
 from __future__ import annotations

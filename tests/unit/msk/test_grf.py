@@ -8,7 +8,16 @@ import pytest
 from kneetribo.errors import InputError
 from kneetribo.io.external_loads import read_external_loads
 from kneetribo.io.sto import read_sto
-from kneetribo.msk import grf_prediction as gp
+from kneetribo.msk.grf.contact_points import contact_points_from_markers
+from kneetribo.msk.grf.output import write_prediction
+from kneetribo.msk.grf.predict import predict_from_kinematics
+from kneetribo.msk.grf.settings import ContactPoint, GrfSettings
+from kneetribo.msk.grf.wrench import (
+    contact_strength,
+    distribute_wrench,
+    foot_wrench,
+    required_wrench,
+)
 
 G = 9.80665
 MASS = 70.0
@@ -19,7 +28,7 @@ UP = np.array([0.0, 1.0, 0.0])
 def _foot(x0: float, z0: float, foot: str, y: float = 0.0) -> tuple[list, np.ndarray]:
     """Four contact points of a 20 cm × 8 cm foot with its heel at (x0, z0)."""
     local = np.array([[0.0, 0.0, -0.04], [0.0, 0.0, 0.04], [0.2, 0.0, -0.04], [0.2, 0.0, 0.04]])
-    points = [gp.ContactPoint(f"p{i}_{foot}", f"calcn_{foot}", local[i], foot) for i in range(4)]
+    points = [ContactPoint(f"p{i}_{foot}", f"calcn_{foot}", local[i], foot) for i in range(4)]
     return points, local + np.array([x0, y, z0])
 
 
@@ -39,7 +48,7 @@ def _standing(n=60, rate=100.0, left_y=0.0, com_x=0.1, com_z=0.0, accel_x=0.0, c
 
 
 def _predict(t, points, positions, com, linear, angular, **settings):
-    return gp.predict_from_kinematics(
+    return predict_from_kinematics(
         t,
         mass_kg=MASS,
         com_m=com,
@@ -47,7 +56,7 @@ def _predict(t, points, positions, com, linear, angular, **settings):
         angular_momentum=angular,
         point_positions_m=positions,
         points=points,
-        settings=gp.GrfSettings(floor_height_m=0.0, **settings),
+        settings=GrfSettings(floor_height_m=0.0, **settings),
     )
 
 
@@ -126,7 +135,7 @@ def test_distribute_wrench_unilateral_and_in_cone_per_point():
     rng = np.random.default_rng(3)
     points = rng.uniform(-0.1, 0.1, size=(6, 3))
     points[:, 1] = 0.0
-    forces, residual = gp.distribute_wrench(
+    forces, residual = distribute_wrench(
         points,
         np.ones(6),
         np.array([0.3 * BW, BW, -0.1 * BW]),
@@ -146,7 +155,7 @@ def test_foot_wrench_cop_and_free_torque():
     # CoP at x = 0.1 and a free torque about y of 2 · 0.05 · 10 N.
     points = np.array([[0.0, 0.0, 0.05], [0.2, 0.0, -0.05]])
     forces = np.array([[10.0, 100.0, 0.0], [-10.0, 100.0, 0.0]])
-    force, cop, torque = gp.foot_wrench(points, forces, normal=UP, floor_height_m=0.0)
+    force, cop, torque = foot_wrench(points, forces, normal=UP, floor_height_m=0.0)
     assert force == pytest.approx([0.0, 200.0, 0.0])
     assert cop == pytest.approx([0.1, 0.0, 0.0], abs=1e-12)
     # r × f: (0,0,0.05)×(10,100,0) has y = 0.05·10 = 0.5; (0.2,0,−0.05)×(−10,100,0) has
@@ -155,23 +164,23 @@ def test_foot_wrench_cop_and_free_torque():
 
 
 def test_contact_strength_ramps():
-    s = gp.GrfSettings(
+    s = GrfSettings(
         height_full_m=0.01, height_zero_m=0.05, speed_full_m_s=0.4, speed_zero_m_s=1.4
     )
     h = np.array([-0.01, 0.0, 0.01, 0.03, 0.05, 0.2])
-    assert gp.contact_strength(h, np.zeros(6), s) == pytest.approx([1, 1, 1, 0.5, 0, 0])
+    assert contact_strength(h, np.zeros(6), s) == pytest.approx([1, 1, 1, 0.5, 0, 0])
     v = np.array([0.0, 0.4, 0.9, 1.4, 3.0])
-    assert gp.contact_strength(np.zeros(5), v, s) == pytest.approx([1, 1, 0.5, 0, 0])
+    assert contact_strength(np.zeros(5), v, s) == pytest.approx([1, 1, 0.5, 0, 0])
 
 
 def test_required_wrench_free_fall_and_standing():
     t = np.linspace(0, 1, 101)
     com = np.column_stack([np.zeros_like(t), 1.0 - 0.5 * G * t**2, np.zeros_like(t)])
     linear = MASS * np.column_stack([np.zeros_like(t), -G * t, np.zeros_like(t)])
-    force, moment = gp.required_wrench(t, com, linear, np.cross(com, linear), MASS)
+    force, moment = required_wrench(t, com, linear, np.cross(com, linear), MASS)
     assert np.abs(force).max() < 1e-6 * BW and np.abs(moment).max() < 1e-6 * BW
     still = np.tile([0.2, 1.0, 0.0], (t.size, 1))
-    force, moment = gp.required_wrench(t, still, np.zeros_like(still), np.zeros_like(still), MASS)
+    force, moment = required_wrench(t, still, np.zeros_like(still), np.zeros_like(still), MASS)
     assert force[50] == pytest.approx([0, BW, 0])
     # The ground must hold the weight's moment about the origin: −r × (m g).
     assert moment[50] == pytest.approx([0, 0, 0.2 * BW])
@@ -180,7 +189,7 @@ def test_required_wrench_free_fall_and_standing():
 def test_bad_input_errors():
     t, points, positions, com, linear, angular = _standing()
     with pytest.raises(InputError, match="mass"):
-        gp.predict_from_kinematics(
+        predict_from_kinematics(
             t,
             mass_kg=0.0,
             com_m=com,
@@ -190,7 +199,7 @@ def test_bad_input_errors():
             points=points,
         )
     with pytest.raises(InputError, match="mass"):
-        gp.predict_from_kinematics(
+        predict_from_kinematics(
             t,
             mass_kg=-70.0,
             com_m=com,
@@ -205,7 +214,7 @@ def test_bad_input_errors():
     # Floor fitted from the data but every point moving fast (2 m/s): no stance.
     moving = positions + 2.0 * t[:, None, None] * np.array([1.0, 0.0, 0.0])
     with pytest.raises(InputError, match="no ground contact"):
-        gp.predict_from_kinematics(
+        predict_from_kinematics(
             t,
             mass_kg=MASS,
             com_m=com,
@@ -215,7 +224,7 @@ def test_bad_input_errors():
             points=points,
         )
     with pytest.raises(InputError, match="friction"):
-        gp.GrfSettings(friction_coefficient=0.0)
+        GrfSettings(friction_coefficient=0.0)
 
 
 def test_contact_points_from_markers_and_missing_foot_markers():
@@ -227,7 +236,7 @@ def test_contact_points_from_markers_and_missing_foot_markers():
         "L_Heel": ("calcn_l", np.array([-0.03, 0.01, 0.0])),
         "L_Toe": ("calcn_l", np.array([0.26, 0.01, -0.01])),
     }
-    points = gp.contact_points_from_markers(markers, mtp)
+    points = contact_points_from_markers(markers, mtp)
     assert len(points) == 14
     by_name = {p.name: p for p in points}
     # Lateral is +z on the right foot and −z on the left.
@@ -245,19 +254,19 @@ def test_contact_points_from_markers_and_missing_foot_markers():
     assert sole == {-0.01}
     # No toe marker: the tip from the geometry, 0.3 of the heel–MTP length ahead of the MTP.
     del markers["L_Toe"]
-    by_name = {p.name: p for p in gp.contact_points_from_markers(markers, mtp)}
+    by_name = {p.name: p for p in contact_points_from_markers(markers, mtp)}
     tip_in_calcn = by_name["hallux_l"].location_m + mtp["l"]
     assert tip_in_calcn[0] == pytest.approx(0.18 + 0.3 * 0.21 - 0.01, abs=1e-3)
     assert by_name["hallux_l"].body == "toes_l"
     del markers["L_Heel"]
     with pytest.raises(InputError, match="DM.osim: no heel marker of the left foot"):
-        gp.contact_points_from_markers(markers, mtp, source="DM.osim")
+        contact_points_from_markers(markers, mtp, source="DM.osim")
 
 
 def test_written_external_loads_round_trip(tmp_path):
     t, points, positions, com, linear, angular = _standing()
     pred = _predict(t, points, positions, com, linear, angular)
-    sto, xml = gp.write_prediction(pred, tmp_path / "g" / "grf.sto", tmp_path / "loads.xml")
+    sto, xml = write_prediction(pred, tmp_path / "g" / "grf.sto", tmp_path / "loads.xml")
     spec = read_external_loads(xml)
     table = read_sto(spec.datafile)
     spec.check_against(table)
