@@ -167,7 +167,7 @@ def main() -> None:
         tribo, floor, cutoff = TriboContactStage(), 20.0, 6.0
         if chain_json is not None:  # the study's own chain of this cycle's tribo tasks
             from kneetribo.physics.greenwood_tripp import AsperityParameters
-            from kneetribo.solvers.ehl_line import SolverSettings, TimeSettings
+            from kneetribo.solvers.ehl.contact import SolverSettings, TimeSettings
 
             implant = ImplantGeometry.from_dict(chain_json["implant"])
             tj = dict(chain_json["tribo"])

@@ -2,7 +2,7 @@
 
 Run ``python benchmarks/ehl.py [--json] [--nodes N] [--min-steps K]``. Everything is timed in
 this one process, so ratios (penalty against JFO cavitation, the steady solve against the
-dense reference implementation :mod:`kneetribo.solvers.ehl_reference`) are meaningful even
+dense reference implementation :mod:`kneetribo.solvers.ehl.reference`) are meaningful even
 on a loaded machine; absolute times are not. BLAS threads are pinned to one before NumPy
 loads ("one core"), and the Greenwood–Tripp table is built and each cycle run once before
 timing (best of ``--repeats``).
@@ -43,8 +43,9 @@ def main(argv: list[str] | None = None) -> int:
 
     from kneetribo.examples import gait_like_cycle
     from kneetribo.physics import greenwood_tripp
-    from kneetribo.solvers.ehl_line import SolverSettings, TimeSettings, solve_steady
-    from kneetribo.solvers.ehl_reference import reference_steady
+    from kneetribo.solvers.ehl.contact import SolverSettings, TimeSettings
+    from kneetribo.solvers.ehl.reference import reference_steady
+    from kneetribo.solvers.ehl.steady import solve_steady
     from kneetribo.stages.tribo import TriboContactStage
 
     greenwood_tripp.f52(1.0)  # build the table outside the timings
@@ -154,7 +155,7 @@ def linear_algebra_floor(nodes: int, sol) -> float:
     from scipy.linalg import lapack
 
     from kneetribo.physics.elasticity import nonuniform_influence_matrix
-    from kneetribo.solvers.ehl_line import CORE_GRID_HALF_WIDTH, core_grid
+    from kneetribo.solvers.ehl.grid import CORE_GRID_HALF_WIDTH, core_grid
 
     rng = np.random.default_rng(0)
     x = core_grid(nodes, -4.0, 4.0, CORE_GRID_HALF_WIDTH)

@@ -53,7 +53,8 @@ CAVITATION: dict = {}
 
 def solve(moes_load: float, nodes: int, **settings) -> dict:
     from kneetribo.errors import ConvergenceError
-    from kneetribo.solvers.ehl_line import LineContact, SolverSettings, solve_steady
+    from kneetribo.solvers.ehl.contact import LineContact, SolverSettings
+    from kneetribo.solvers.ehl.steady import solve_steady
 
     contact = LineContact(R, E_REDUCED, ETA)
     w = load_for(moes_load)

@@ -5,13 +5,13 @@ Run ``python benchmarks/ehl_fair_baseline.py [--moes 26 1000] [--reference-nodes
 baseline at 4601 and 5321 nodes).
 
 ``benchmarks/ehl.py`` times the package against the test oracle
-:mod:`kneetribo.solvers.ehl_reference` (a finite-difference Jacobian built column by column in
+:mod:`kneetribo.solvers.ehl.reference` (a finite-difference Jacobian built column by column in
 Python loops), which is not a fair speed baseline. This script writes the straightforward
 solver a competent user would write for the same problem, and times both at equal or better
 accuracy of the central film:
 
 * the same steady isoviscous smooth line contact, nondimensionalisation and discrete
-  equations as ``ehl_reference`` / ``ehl_line`` on a uniform grid (Hertz scales of ``w``,
+  equations as ``ehl.reference`` / ``ehl`` on a uniform grid (Hertz scales of ``w``,
   ``u_ref = u_m``, ``W = pi/2``, ``U = 1``; finite-volume Reynolds with second-order upwind
   Couette flux and the Wu penalty on negative pressure rounded by ``PENALTY_ROUNDING``;
   piecewise-constant-pressure half-space influence matrix; trapezoid load balance);
@@ -21,7 +21,7 @@ accuracy of the central film:
   nodes), row-equilibrated dense LU (``numpy.linalg.solve``, LAPACK);
 * damped Newton from the reference's Hertz start (Hertz pressure, Moes' central film), no
   step thinning the film by more than 75 %; pseudo-transient continuation (backward Euler in
-  pseudo-time, as in ``ehl_reference``) only if that fails;
+  pseudo-time, as in ``ehl.reference``) only if that fails;
 * the uniform grid spans the package's adaptive domain (``steady_domain`` of Moes' M, a
   domain fitted to the contact: the baseline is not handicapped by the old [-4, 4]) with
   ``X = 0`` a node; its node count is raised in ~``sqrt(2)`` steps (``--nodes``) until its
@@ -230,7 +230,8 @@ class DenseNewtonLineContact:
 
 
 def package_solve(w: float, settings=None, repeats: int = 1):
-    from kneetribo.solvers.ehl_line import LineContact, solve_steady
+    from kneetribo.solvers.ehl.contact import LineContact
+    from kneetribo.solvers.ehl.steady import solve_steady
 
     contact = LineContact(R, E_REDUCED, ETA)
     walls = []
@@ -243,7 +244,8 @@ def package_solve(w: float, settings=None, repeats: int = 1):
 
 def study(moes_load: float, reference_nodes: list[int], sweep: list[int]) -> dict:
     from kneetribo.physics.film_thickness import moes_parameters
-    from kneetribo.solvers.ehl_line import SolverSettings, steady_domain
+    from kneetribo.solvers.ehl.contact import SolverSettings
+    from kneetribo.solvers.ehl.grid import steady_domain
 
     w = ehl_accuracy.load_for(moes_load)
     m, _ = moes_parameters(w, SPEED, ETA, R, E_REDUCED)

@@ -2,7 +2,7 @@
 
 Run ``python benchmarks/ehl_steady_map.py [--rough] [--nodes N] [--uniform [--fixed-domain]]
 [--json]``. By default each point is one cold
-:func:`kneetribo.solvers.ehl_line.solve_steady` with its default settings
+:func:`kneetribo.solvers.ehl.steady.solve_steady` with its default settings
 (``STEADY_DEFAULT_SETTINGS``: graded grid, adaptive domain, 201 nodes; ``--nodes`` changes
 the node count only). ``--uniform`` uses
 ``SolverSettings(nodes=N, adaptive_domain=True, grid="uniform")`` (the uniform grid, round 2's
@@ -48,7 +48,7 @@ def load_for(moes_load: float, speed: float) -> float:
 
 def contact_for(rough: bool):
     from kneetribo.parameters import asperity_set
-    from kneetribo.solvers.ehl_line import LineContact
+    from kneetribo.solvers.ehl.contact import LineContact
 
     if rough:
         return LineContact(R, E_REDUCED, ETA, SIGMA, asperity_set("calibrated-marian2023"))
@@ -56,7 +56,7 @@ def contact_for(rough: bool):
 
 
 def settings_for(nodes: int | None, uniform: bool, fixed_domain: bool):
-    from kneetribo.solvers.ehl_line import STEADY_DEFAULT_SETTINGS, SolverSettings
+    from kneetribo.solvers.ehl.contact import STEADY_DEFAULT_SETTINGS, SolverSettings
 
     if uniform or fixed_domain:
         return SolverSettings(
@@ -70,7 +70,7 @@ def settings_for(nodes: int | None, uniform: bool, fixed_domain: bool):
 def point(moes_load: float, speed: float, contact, settings) -> dict:
     from kneetribo.errors import ConvergenceError
     from kneetribo.physics import film_thickness
-    from kneetribo.solvers.ehl_line import solve_steady
+    from kneetribo.solvers.ehl.steady import solve_steady
 
     w = load_for(moes_load, speed)
     start = time.perf_counter()
@@ -118,23 +118,25 @@ def print_map(rows: list[dict], moes: list[float], speeds: list[float], rough: b
 def nodes_sweep(nodes_list: list[int], split: bool) -> list[dict]:
     import numpy as np
 
-    from kneetribo.solvers import ehl_line as E
+    from kneetribo.solvers.ehl import steady
+    from kneetribo.solvers.ehl.contact import STEADY_DEFAULT_SETTINGS
+    from kneetribo.solvers.ehl.steady import solve_steady
 
     contact = contact_for(False)
     rows = []
     for n in nodes_list:
-        settings = replace(E.STEADY_DEFAULT_SETTINGS, nodes=n)
+        settings = replace(STEADY_DEFAULT_SETTINGS, nodes=n)
         start = time.perf_counter()
-        seq = E.solve_steady(contact, SWEEP_LOAD, SWEEP_SPEED, settings)
+        seq = solve_steady(contact, SWEEP_LOAD, SWEEP_SPEED, settings)
         t_seq = time.perf_counter() - start
-        sequenced = E._sequenced  # the plain cold solve: grid sequencing switched off
-        E._sequenced = lambda disc: False
+        sequenced = steady.sequenced  # the plain cold solve: grid sequencing switched off
+        steady.sequenced = lambda disc: False
         try:
             start = time.perf_counter()
-            plain = E.solve_steady(contact, SWEEP_LOAD, SWEEP_SPEED, settings)
+            plain = solve_steady(contact, SWEEP_LOAD, SWEEP_SPEED, settings)
             t_plain = time.perf_counter() - start
         finally:
-            E._sequenced = sequenced
+            steady.sequenced = sequenced
         q_seq, q_plain = seq.unknowns[:-1], plain.unknowns[:-1]
         rows.append(
             {
@@ -169,14 +171,17 @@ def time_split(n: int) -> dict:
     """Best-of-3 time of one residual, Jacobian, LU and solve at the converged state."""
     import numpy as np
 
-    from kneetribo.solvers import ehl_line as E
+    from kneetribo.solvers.ehl.contact import STEADY_DEFAULT_SETTINGS, Conditions
+    from kneetribo.solvers.ehl.discretisation import discretise
+    from kneetribo.solvers.ehl.linalg import Factorisation
+    from kneetribo.solvers.ehl.steady import solve_steady
 
     contact = contact_for(False)
-    sol = E.solve_steady(
-        contact, SWEEP_LOAD, SWEEP_SPEED, replace(E.STEADY_DEFAULT_SETTINGS, nodes=n)
+    sol = solve_steady(
+        contact, SWEEP_LOAD, SWEEP_SPEED, replace(STEADY_DEFAULT_SETTINGS, nodes=n)
     )
-    disc = E._discretise(contact, sol.settings, SWEEP_LOAD, SWEEP_SPEED)
-    cond = E._Conditions(entrainment=1.0, load=math.pi / 2)
+    disc = discretise(contact, sol.settings, SWEEP_LOAD, SWEEP_SPEED)
+    cond = Conditions(entrainment=1.0, load=math.pi / 2)
     z = sol.unknowns
 
     def best(fn):
@@ -189,7 +194,7 @@ def time_split(n: int) -> dict:
 
     t_res, (r, fields) = best(lambda: disc.residual(z, cond))
     t_jac, jac = best(lambda: disc.jacobian(fields, cond))
-    factors = E._Factorisation()
+    factors = Factorisation()
     t_lu, _ = best(lambda: factors.factorise(jac.copy()))
     t_solve, dz = best(lambda: factors.solve(r))
     t_film, _ = best(lambda: disc.kernel @ dz[: disc.n])

@@ -44,7 +44,7 @@ KNEE_LOAD_LIMIT = 300e3
 
 def _contacts():
     from kneetribo.parameters import asperity_set
-    from kneetribo.solvers.ehl_line import LineContact
+    from kneetribo.solvers.ehl.contact import LineContact
 
     return {
         "smooth": LineContact(R, E_REDUCED, ETA),
@@ -60,7 +60,8 @@ def _run(contact, t, w, u, **kwargs) -> dict:
     import numpy as np
 
     from kneetribo.errors import ConvergenceError
-    from kneetribo.solvers.ehl_line import SolverSettings, solve_transient
+    from kneetribo.solvers.ehl.contact import SolverSettings
+    from kneetribo.solvers.ehl.transient import solve_transient
 
     if GRID is not None:
         kwargs["settings"] = SolverSettings(grid=GRID)
@@ -88,7 +89,7 @@ def approach_map() -> list[dict]:
     from kneetribo.errors import ConvergenceError
     from kneetribo.physics import film_thickness
     from kneetribo.physics.hertz import hertz_line_contact
-    from kneetribo.solvers.ehl_line import solve_steady
+    from kneetribo.solvers.ehl.steady import solve_steady
 
     rows = []
     for name, contact in _contacts().items():

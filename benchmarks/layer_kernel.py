@@ -158,33 +158,35 @@ def insert_thickness(data_dir: Path) -> dict:
 
 
 def knee_ehl(entrainment_m_per_s: float = 0.05) -> list[dict]:
-    from kneetribo.solvers import ehl_line
+    from kneetribo.solvers.ehl import discretisation
+    from kneetribo.solvers.ehl.contact import LineContact, SolverSettings
+    from kneetribo.solvers.ehl.steady import solve_steady
 
     e_prime = materials.reduced_modulus(*COCR, *UHMWPE)
     body = materials.equivalent_body(*COCR, *UHMWPE)
-    contact = ehl_line.LineContact(
+    contact = LineContact(
         radius_m=RADIUS_M, reduced_modulus_Pa=e_prime, viscosity_Pa_s=0.1
     )
     # 801 nodes on [-6, 4]: the film is within ~2 % of 1601 nodes (201 nodes on the default
     # [-4, 4] underestimates h_c of the half-space by ~30 % at 80 kN/m)
     # uniform: the substituted kernel below is the uniform-grid one
-    settings = ehl_line.SolverSettings(
+    settings = SolverSettings(
         nodes=801, domain_start=-6.0, domain_end=4.0, grid="uniform"
     )
-    original = ehl_line.line_contact_influence_matrix
+    original = discretisation.line_contact_influence_matrix
     rows = []
     try:
         for w in LOADS_N_PER_M:
             hz = hertz.hertz_line_contact(w, RADIUS_M, e_prime)
             for t in (None, *THICKNESSES_M):
                 if t is None:
-                    ehl_line.line_contact_influence_matrix = original
+                    discretisation.line_contact_influence_matrix = original
                 else:
                     tau = t / hz.half_width_m
-                    ehl_line.line_contact_influence_matrix = lambda n, dx, tau=tau: (
+                    discretisation.line_contact_influence_matrix = lambda n, dx, tau=tau: (
                         le.bonded_layer_influence_matrix(n, dx, tau, body.poisson_ratio)
                     )
-                sol = ehl_line.solve_steady(contact, w, entrainment_m_per_s, settings)
+                sol = solve_steady(contact, w, entrainment_m_per_s, settings)
                 s = sol.summary
                 rows.append(
                     {
@@ -196,7 +198,7 @@ def knee_ehl(entrainment_m_per_s: float = 0.05) -> list[dict]:
                     }
                 )
     finally:
-        ehl_line.line_contact_influence_matrix = original
+        discretisation.line_contact_influence_matrix = original
     return rows
 
 

@@ -1,8 +1,8 @@
 """The variable registry: one name, unit, long name and description per result quantity.
 
 Every result that leaves kneetribo goes by the name it has here, from the solver's
-:class:`~kneetribo.solvers.ehl_line.ContactSummary` and
-:class:`~kneetribo.solvers.ehl_line.ContactProfiles` through the ``kneetribo ehl`` JSON and
+:class:`~kneetribo.solvers.ehl.results.ContactSummary` and
+:class:`~kneetribo.solvers.ehl.results.ContactProfiles` through the ``kneetribo ehl`` JSON and
 NetCDF output (:mod:`kneetribo.io.results`), the per-cycle task files and the study dataset
 (:mod:`kneetribo.study.results`) to the figures' axis labels (:mod:`kneetribo.plotting`).
 Names carry their SI unit (``_m``, ``_Pa``, ``_N_s``); dimensionless ones have none.

@@ -9,7 +9,8 @@ from click.testing import CliRunner
 
 from kneetribo.cli.main import cli
 from kneetribo.parameters import MARIAN2023, NUMERICS, ParameterSet
-from kneetribo.solvers.ehl_line import ContactSummary, TimeSettings
+from kneetribo.solvers.ehl.contact import TimeSettings
+from kneetribo.solvers.ehl.results import ContactSummary
 from kneetribo.stages.tribo import TriboContactStage
 from kneetribo.study.config_models import SolverConfig
 from kneetribo.variables import VARIABLES, attrs, axis_label, variable

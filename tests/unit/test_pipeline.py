@@ -16,7 +16,7 @@ from kneetribo.pipeline import (
     KneeTriboChain,
     cycle_percent_summary,
 )
-from kneetribo.solvers.ehl_line import SolverSettings, TimeSettings
+from kneetribo.solvers.ehl.contact import SolverSettings, TimeSettings
 from kneetribo.stages.implant import CompartmentGeometry, ImplantGeometry
 from kneetribo.stages.tribo import TriboContactStage
 

@@ -123,7 +123,7 @@ _layer_thickness_option = click.option(
 )
 
 
-_CAVITATION_CHOICES = ("jfo", "penalty")  # kneetribo.solvers.ehl_line.CAVITATION_MODELS
+_CAVITATION_CHOICES = ("jfo", "penalty")  # kneetribo.solvers.ehl.contact.CAVITATION_MODELS
 
 _cavitation_option = click.option(
     "--cavitation",
@@ -135,7 +135,7 @@ _cavitation_option = click.option(
 )
 
 
-_GRID_CHOICES = ("auto", "core", "uniform", "graded")  # kneetribo.solvers.ehl_line.GRID_KINDS
+_GRID_CHOICES = ("auto", "core", "uniform", "graded")  # kneetribo.solvers.ehl.contact.GRID_KINDS
 
 
 def _grid_option(default_help: str):
@@ -212,7 +212,8 @@ def steady(
     from dataclasses import replace
 
     from kneetribo.io.results import finite_or_none
-    from kneetribo.solvers.ehl_line import STEADY_DEFAULT_SETTINGS, solve_steady
+    from kneetribo.solvers.ehl.contact import STEADY_DEFAULT_SETTINGS
+    from kneetribo.solvers.ehl.steady import solve_steady
 
     given = pop_chain_values(kwargs, _STEADY_FLAGS)
     study_file, compartment, as_json = (

@@ -11,7 +11,7 @@ from kneetribo import __version__
 from kneetribo.io.atomic import atomic_write
 from kneetribo.variables import attrs as variable_attrs
 
-#: Fields of :class:`~kneetribo.solvers.ehl_line.ContactProfiles` on (time, x), by the
+#: Fields of :class:`~kneetribo.solvers.ehl.results.ContactProfiles` on (time, x), by the
 #: names of the variable registry (:mod:`kneetribo.variables`).
 PROFILE_VARIABLES = (
     "fluid_pressure_Pa",
@@ -19,7 +19,7 @@ PROFILE_VARIABLES = (
     "film_thickness_m",
     "deformation_m",
 )
-#: Fields of :class:`~kneetribo.solvers.ehl_line.ContactSummary` written per time step.
+#: Fields of :class:`~kneetribo.solvers.ehl.results.ContactSummary` written per time step.
 SUMMARY_VARIABLES = (
     "max_total_pressure_Pa",
     "max_fluid_pressure_Pa",

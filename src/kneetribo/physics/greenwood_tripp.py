@@ -72,7 +72,7 @@ def greenwood_tripp_integral(order: float, film_parameter: float) -> float:
 
 
 @dataclass(frozen=True)
-class _HermiteTable:
+class HermiteTable:
     lam0: float
     step: float
     log_f: np.ndarray
@@ -107,7 +107,8 @@ def greenwood_tripp_closed_form(order: float, film_parameter) -> np.ndarray:
 
 
 @lru_cache(maxsize=1)
-def _f52_table() -> _HermiteTable:
+def f52_table() -> HermiteTable:
+    """The cubic Hermite table of ``log F_{5/2}`` (built once per process, then cached)."""
     lam = np.arange(TABLE_LAMBDA_MIN, TABLE_LAMBDA_MAX + 0.5 * TABLE_LAMBDA_STEP, TABLE_LAMBDA_STEP)
     f52 = greenwood_tripp_closed_form(2.5, lam)
     f32 = greenwood_tripp_closed_form(1.5, lam)
@@ -119,7 +120,7 @@ def _f52_table() -> _HermiteTable:
         [y0, m0, 3.0 * (y1 - y0) - 2.0 * m0 - m1, 2.0 * (y0 - y1) + m0 + m1]
     )
     c0, c1, c2, c3 = (np.ascontiguousarray(coefficients[:, k]) for k in range(4))
-    return _HermiteTable(
+    return HermiteTable(
         lam0=float(lam[0]),
         step=h,
         log_f=log_f,
@@ -154,7 +155,7 @@ def f52_with_derivative(film_parameter) -> tuple[np.ndarray, np.ndarray]:
     value, derivative : numpy.ndarray
         ``F_{5/2}`` [-] and its derivative [-], same shape as ``film_parameter``.
     """
-    table = _f52_table()
+    table = f52_table()
     lam = np.asarray(film_parameter, dtype=float)
     scalar = lam.ndim == 0
     if scalar:

@@ -49,7 +49,7 @@ class ReynoldsBands:
     h: dict[int, np.ndarray]
 
 
-def _upwind_weight(spacing, entrainment: float):
+def upwind_weight(spacing, entrainment: float):
     """Weight ``r/2`` of the second-order upwind face value on a graded grid (faces 1..N-2).
 
     ``H_f = H_up + (r/2) (H_up - H_upup)``, ``r`` = face spacing over the spacing of the
@@ -86,7 +86,7 @@ def couette_face_film(film, entrainment: float, spacing=None) -> np.ndarray:
     """
     face = np.empty(film.size - 1)
     if spacing is not None and np.ndim(spacing) == 1:
-        r = _upwind_weight(spacing, entrainment)
+        r = upwind_weight(spacing, entrainment)
         if entrainment >= 0:
             face[0] = film[0]
             face[1:] = film[1:-1] + r * (film[1:-1] - film[:-2])
@@ -197,7 +197,7 @@ def cell_residual_bands(
     n = film.size
     g, c = _poiseuille_face_partials(pressure, film, spacing, eps)
     u = entrainment
-    r = _upwind_weight(spacing, u) if np.ndim(spacing) == 1 else 0.5
+    r = upwind_weight(spacing, u) if np.ndim(spacing) == 1 else 0.5
     if u >= 0:
         c[0, 1] -= u
         c[1:, 1] -= (1.0 + r) * u
@@ -345,7 +345,7 @@ def jfo_cell_residual_bands(
     g, ch = _poiseuille_face_partials(pressure, film, spacing, eps)
     ct = np.zeros((faces, 4))  # dPhi_f/dtheta_{f+k}
     h_face = couette_face_film(film, u, spacing)
-    r = _upwind_weight(spacing, u) if np.ndim(spacing) == 1 else 0.5
+    r = upwind_weight(spacing, u) if np.ndim(spacing) == 1 else 0.5
     if u >= 0:  # ... and Couette
         up = content[:-1]
         ch[0, 1] -= u * up[0]

@@ -3,9 +3,9 @@
 :class:`TriboContactStage` holds the physical parameters (materials, radii, lubricant,
 roughness, asperity set; defaults from :data:`kneetribo.parameters.MARIAN2023`) and the solver
 settings (defaults from :data:`kneetribo.parameters.NUMERICS`), builds the
-:class:`~kneetribo.solvers.ehl_line.LineContact` and runs a
+:class:`~kneetribo.solvers.ehl.contact.LineContact` and runs a
 :class:`~kneetribo.cycles.CompartmentCycle` through
-:func:`~kneetribo.solvers.ehl_line.solve_transient`.
+:func:`~kneetribo.solvers.ehl.transient.solve_transient`.
 """
 
 from __future__ import annotations
@@ -18,13 +18,9 @@ from kneetribo.cycles import CompartmentCycle
 from kneetribo.parameters import MARIAN2023, NUMERICS, ParameterSet, asperity_set
 from kneetribo.physics import friction, hertz, materials
 from kneetribo.physics.greenwood_tripp import AsperityParameters
-from kneetribo.solvers.ehl_line import (
-    LineContact,
-    SolverSettings,
-    TimeSettings,
-    TransientSolution,
-    solve_transient,
-)
+from kneetribo.solvers.ehl.contact import LineContact, SolverSettings, TimeSettings
+from kneetribo.solvers.ehl.results import TransientSolution
+from kneetribo.solvers.ehl.transient import solve_transient
 
 
 def _solver_settings() -> SolverSettings:
@@ -73,12 +69,12 @@ class TriboContactStage:
     #: Start every run from this rigid-body separation [m] at zero pressure (a squeeze film)
     #: instead of the steady state at the first time; None: the steady state, or the
     #: solver's automatic separation where none exists
-    #: (:func:`kneetribo.solvers.ehl_stepper.automatic_initial_separation`).
+    #: (:func:`kneetribo.solvers.ehl.start.automatic_initial_separation`).
     initial_separation_m: float | None = None
     #: ``"half-space"`` (default) or ``"layer"``: the tibial insert as an elastic layer of
     #: ``layer_thickness_m`` bonded to a rigid tray (Poisson's ratio the tibia's; the femur
     #: a half-space with its share of the compliance); see
-    #: :class:`~kneetribo.solvers.ehl_line.LineContact`.
+    #: :class:`~kneetribo.solvers.ehl.contact.LineContact`.
     elasticity: str = "half-space"
     layer_thickness_m: float | None = None
 

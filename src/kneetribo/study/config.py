@@ -293,7 +293,7 @@ class Study:
 
     def tribo_stage(self):
         """The :class:`~kneetribo.stages.tribo.TriboContactStage` of this study."""
-        from kneetribo.solvers.ehl_line import SolverSettings, TimeSettings
+        from kneetribo.solvers.ehl.contact import SolverSettings, TimeSettings
         from kneetribo.stages.tribo import TriboContactStage
 
         c = self.config

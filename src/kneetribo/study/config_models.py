@@ -191,7 +191,7 @@ def _dataclass_default(module: str, cls: str, name: str):
 
 
 class SolverConfig(_Strict):
-    """Stage-3 numerics (see :class:`kneetribo.solvers.ehl_line.SolverSettings`).
+    """Stage-3 numerics (see :class:`kneetribo.solvers.ehl.contact.SolverSettings`).
 
     Defaults: :data:`kneetribo.parameters.NUMERICS` (``min_steps = 250``: within 0.2 % of
     500 on p_max and λ, docs/validation.md).
@@ -206,20 +206,20 @@ class SolverConfig(_Strict):
     minimum_load_N: float = _from_set(NUMERICS, "minimum_load_N", gt=0, lt=1e4)
     kinematics_cutoff_hz: float = _from_set(NUMERICS, "kinematics_cutoff_hz", gt=0.5, lt=100)
     #: "jfo" (default: mass-conserving Elrod-Adams cavitation) or "penalty" (Reynolds
-    #: outlet, not mass conserving; kneetribo.solvers.ehl_line.SolverSettings.cavitation).
+    #: outlet, not mass conserving; kneetribo.solvers.ehl.contact.SolverSettings.cavitation).
     #: "auto" (default: "graded" when a run's load varies by less than a factor 0.5625, else
     #: "core"), "core" (uniform over the contact zone, stretched outside), "uniform" or
-    #: "graded" (kneetribo.solvers.ehl_line.SolverSettings.grid; docs/solver.md).
+    #: "graded" (kneetribo.solvers.ehl.contact.SolverSettings.grid; docs/solver.md).
     grid: Literal["auto", "core", "uniform", "graded"] = Field(
-        default=_dataclass_default("kneetribo.solvers.ehl_line", "SolverSettings", "grid"))
+        default=_dataclass_default("kneetribo.solvers.ehl.contact", "SolverSettings", "grid"))
     cavitation: Literal["penalty", "jfo"] = Field(
-        default=_dataclass_default("kneetribo.solvers.ehl_line", "SolverSettings",
+        default=_dataclass_default("kneetribo.solvers.ehl.contact", "SolverSettings",
                                    "cavitation"))
     #: "auto" (default: "numba" where numba is installed), "numba" (the chord iteration's
     #: compiled kernels) or "numpy" (the array code they are tested against: the same
-    #: results to rounding; kneetribo.solvers.ehl_line.SolverSettings.kernels).
+    #: results to rounding; kneetribo.solvers.ehl.contact.SolverSettings.kernels).
     kernels: Literal["auto", "numba", "numpy"] = Field(
-        default=_dataclass_default("kneetribo.solvers.ehl_line", "SolverSettings", "kernels"))
+        default=_dataclass_default("kneetribo.solvers.ehl.contact", "SolverSettings", "kernels"))
     #: Start every run from this rigid-body separation at zero pressure [m] (a squeeze film)
     #: instead of the steady state at the first time; unset: the steady state, or the
     #: solver's automatic separation where none exists.

@@ -13,7 +13,7 @@ from kneetribo.physics.elasticity import (
     line_contact_influence_coefficients,
     line_contact_influence_matrix,
 )
-from kneetribo.solvers.ehl_reference import influence_matrix
+from kneetribo.solvers.ehl.reference import influence_matrix
 
 
 def _observed_orders(errors):

@@ -16,7 +16,7 @@ from kneetribo.physics.greenwood_tripp import (
     f52_with_derivative,
     greenwood_tripp_integral,
 )
-from kneetribo.solvers.ehl_reference import f52_closed_form
+from kneetribo.solvers.ehl.reference import f52_closed_form
 
 # points off the 0.02 table knots (the interpolant is worst between knots)
 LAMBDA = np.linspace(-3.0, 10.0, 131) + 0.0037
@@ -102,9 +102,9 @@ def test_calibrated_set_reproduces_its_target():
 def _f52_with_derivative_plain(film_parameter):
     """The table's interpolant evaluated the plain way (fancy-indexed coefficient rows,
     ``np.where`` masks): the evaluation :func:`f52_with_derivative` replaced."""
-    from kneetribo.physics.greenwood_tripp import _f52_table
+    from kneetribo.physics.greenwood_tripp import f52_table
 
-    table = _f52_table()
+    table = f52_table()
     lam = np.asarray(film_parameter, dtype=float)
     last = table.log_f.size - 1
     u = (lam - table.lam0) / table.step

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 from kneetribo.parameters import asperity_set
-from kneetribo.solvers.ehl_line import LineContact, SolverSettings, solve_steady
+from kneetribo.solvers.ehl.contact import LineContact, SolverSettings
+from kneetribo.solvers.ehl.start import contact_guess
+from kneetribo.solvers.ehl.steady import solve_steady
 
 KNEE = SimpleNamespace(
     radius_m=0.1102,  # conforming equivalent radius (SPEC)
@@ -151,16 +153,16 @@ def check_jacobian():
     film content with JFO), to 1e-8 of its largest entry."""
     import math
 
-    from kneetribo.solvers import ehl_line as E
+    from kneetribo.solvers.ehl.contact import Conditions
 
     def check(disc, direction, seed):
         rng = np.random.default_rng(seed)
         n = disc.n
-        z = disc.contact_guess(math.pi / 2, 1.0)
+        z = contact_guess(disc, math.pi / 2, 1.0)
         z[:n] += 0.05 * rng.standard_normal(n)  # negative pressures too
         if disc.jfo:
             z[n : 2 * n] = 1.0 - 0.5 * rng.random(n)
-        cond = E._Conditions(direction, math.pi / 2, 3.0, 0.1 * rng.random(n))
+        cond = Conditions(direction, math.pi / 2, 3.0, 0.1 * rng.random(n))
         _, fields = disc.residual(z, cond)
         jac = disc.jacobian(fields, cond)
         fd = np.zeros_like(jac)

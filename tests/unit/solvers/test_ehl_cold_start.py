@@ -12,12 +12,35 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from kneetribo.solvers import ehl_line as E
+from kneetribo.solvers.ehl import newton, steady
+from kneetribo.solvers.ehl import start as guesses
+from kneetribo.solvers.ehl.contact import (
+    STEADY_DEFAULT_SETTINGS,
+    Conditions,
+    LineContact,
+    NewtonReport,
+    SolverSettings,
+)
+from kneetribo.solvers.ehl.discretisation import discretise
+from kneetribo.solvers.ehl.linalg import Factorisation
+from kneetribo.solvers.ehl.start import (
+    balance_cavitated,
+    cold_start,
+    contact_guess,
+    hertz_guess,
+    mixed_guess,
+)
+from kneetribo.solvers.ehl.steady import (
+    STEADY_VERIFIED_MOES_RANGE,
+    outside_verified_range,
+    sequenced,
+    solve_steady,
+)
 
 R, E_REDUCED, ETA, SPEED = 0.1102, 1.669e9, 0.1, 0.05
 #: The default steady settings with the penalty cavitation (the solutions pinned below are
 #: the penalty's; JFO has been the default since)
-PENALTY = replace(E.STEADY_DEFAULT_SETTINGS, cavitation="penalty")
+PENALTY = replace(STEADY_DEFAULT_SETTINGS, cavitation="penalty")
 
 #: Central film [m] and p_max [Pa] of the cold solve at STEADY_DEFAULT_SETTINGS, smooth knee
 #: pair, u = 0.05 m/s, w from M, computed before the balance was added (8-13 iterations).
@@ -36,7 +59,7 @@ def _load_for(moes_load: float) -> float:
 
 @pytest.mark.parametrize("moes_load", sorted(BEFORE))
 def test_cold_steady_solve_takes_at_most_ten_iterations_and_the_same_solution(moes_load):
-    sol = E.solve_steady(E.LineContact(R, E_REDUCED, ETA), _load_for(moes_load), SPEED, PENALTY)
+    sol = solve_steady(LineContact(R, E_REDUCED, ETA), _load_for(moes_load), SPEED, PENALTY)
     assert sol.settings.nodes == 201 and sol.settings.grid == "graded"
     assert sol.newton.iterations <= 10
     central, p_max = BEFORE[moes_load]
@@ -54,7 +77,7 @@ JFO_AGAINST_PENALTY = {1.0: 0.025, 10.0: 5e-4, 100.0: 1e-4, 1000.0: 1e-4, 10000.
 
 @pytest.mark.parametrize("moes_load", sorted(BEFORE))
 def test_jfo_cold_steady_solve_takes_at_most_eight_iterations(moes_load):
-    sol = E.solve_steady(E.LineContact(R, E_REDUCED, ETA), _load_for(moes_load), SPEED)
+    sol = solve_steady(LineContact(R, E_REDUCED, ETA), _load_for(moes_load), SPEED)
     assert sol.settings.cavitation == "jfo"
     # measured 8 / 7 / 7 / 7 / 8 with the cavitated outlet start (outlet_content_guess;
     # 8 / 10 / 7 / 10 / 9 from the full film)
@@ -66,16 +89,16 @@ def test_jfo_cold_steady_solve_takes_at_most_eight_iterations(moes_load):
 
 
 def test_balance_of_the_cavitated_nodes_leaves_a_converged_state_alone():
-    contact = E.LineContact(R, E_REDUCED, ETA)
-    sol = E.solve_steady(contact, _load_for(100.0), SPEED, PENALTY)
-    disc = E._discretise(contact, sol.settings, _load_for(100.0), SPEED)
-    cond = E._Conditions(entrainment=1.0, load=math.pi / 2)
+    contact = LineContact(R, E_REDUCED, ETA)
+    sol = solve_steady(contact, _load_for(100.0), SPEED, PENALTY)
+    disc = discretise(contact, sol.settings, _load_for(100.0), SPEED)
+    cond = Conditions(entrainment=1.0, load=math.pi / 2)
     z = sol.unknowns
-    balanced = disc.balance_cavitated(z, cond)
+    balanced = balance_cavitated(disc, z, cond)
     assert np.allclose(balanced, z, rtol=0.0, atol=1e-9 * np.max(np.abs(z[:-1])))
     # a start: the dry-contact guess's cavitated nodes get a slightly negative pressure
-    start = disc.cold_start(cond)
-    guess = disc.contact_guess(cond.load, 1.0)
+    start = cold_start(disc, cond)
+    guess = contact_guess(disc, cond.load, 1.0)
     assert start[-1] == guess[-1]
     assert np.all(start[: disc.n] <= guess[: disc.n])
     assert np.any(start[: disc.n] < 0.0)
@@ -97,7 +120,7 @@ ROUGH_POINTS = {  # (M, u_m): iterations measured
 @pytest.mark.parametrize(("moes_load", "speed"), sorted(ROUGH_POINTS))
 def test_rough_cold_solve_needs_no_continuation(rough_contact, moes_load, speed):
     w = moes_load * math.sqrt(ETA * 2.0 * speed / (E_REDUCED * R)) * E_REDUCED * R
-    sol = E.solve_steady(rough_contact, w, speed)
+    sol = solve_steady(rough_contact, w, speed)
     assert sol.newton.converged and sol.newton.coarse_iterations == 0
     assert sol.newton.iterations <= ROUGH_POINTS[(moes_load, speed)] + 2
     assert float(sol.summary.load_balance_residual) < 1e-8
@@ -121,13 +144,13 @@ def test_grid_sequencing_gives_the_plain_cold_solution(
     # and 8 (the plain cold solve: 12, 7 and 14); JFO: 6 and 6. Agreement: the penalty's two
     # solutions agree to ~1e-12; JFO's stop (mass residual and a 1e-9 correction) to 2e-9.
     contact = request.getfixturevalue(contact_name)
-    settings = replace(E.STEADY_DEFAULT_SETTINGS, nodes=801, cavitation=cavitation)
+    settings = replace(STEADY_DEFAULT_SETTINGS, nodes=801, cavitation=cavitation)
     w = _load_for(moes_load)
-    seq = E.solve_steady(contact, w, SPEED, settings)
+    seq = solve_steady(contact, w, SPEED, settings)
     assert seq.newton.coarse_iterations > 0
     assert seq.newton.iterations <= fine_bound
-    monkeypatch.setattr(E, "_sequenced", lambda disc: False)
-    plain = E.solve_steady(contact, w, SPEED, settings)
+    monkeypatch.setattr(steady, "sequenced", lambda disc: False)
+    plain = solve_steady(contact, w, SPEED, settings)
     assert plain.newton.coarse_iterations == 0
     q_seq, q_plain = seq.unknowns[: settings.nodes], plain.unknowns[: settings.nodes]
     assert np.max(np.abs(q_seq - q_plain)) <= agreement * np.max(q_plain)
@@ -138,21 +161,21 @@ def test_grid_sequencing_gives_the_plain_cold_solution(
 
 
 def test_grid_sequencing_only_on_fine_graded_grids():
-    disc = E._discretise(
-        E.LineContact(R, E_REDUCED, ETA),
-        replace(E.STEADY_DEFAULT_SETTINGS, nodes=401),
+    disc = discretise(
+        LineContact(R, E_REDUCED, ETA),
+        replace(STEADY_DEFAULT_SETTINGS, nodes=401),
         _load_for(100.0),
         SPEED,
     )
-    assert E._sequenced(disc)
-    for settings in (E.STEADY_DEFAULT_SETTINGS, E.SolverSettings(nodes=801, grid="uniform")):
-        disc = E._discretise(E.LineContact(R, E_REDUCED, ETA), settings, _load_for(100.0), SPEED)
-        assert not E._sequenced(disc)  # 201 nodes (the coarsest level); the uniform grid
+    assert sequenced(disc)
+    for settings in (STEADY_DEFAULT_SETTINGS, SolverSettings(nodes=801, grid="uniform")):
+        disc = discretise(LineContact(R, E_REDUCED, ETA), settings, _load_for(100.0), SPEED)
+        assert not sequenced(disc)  # 201 nodes (the coarsest level); the uniform grid
 
 
 #: Cold-solve Newton iterations of the rough knee contact with JFO cavitation at the default
 #: settings (benchmarks/ehl_steady_map.py --rough --cavitation jfo), measured with the mixed
-#: dry-contact start (LineContactDiscretisation.mixed_guess) and the content projected onto
+#: dry-contact start (start.mixed_guess) and the content projected onto
 #: [0, 1] (JFO_NEWTON_CONTENT_RANGE); before both: 15, 13, 11, 10; the mixed start alone:
 #: 11, 10, 10, 10.
 ROUGH_JFO_POINTS = {  # (M, u_m): iterations measured (cavitated outlet start, exact Newton)
@@ -166,15 +189,14 @@ ROUGH_JFO_POINTS = {  # (M, u_m): iterations measured (cavitated outlet start, e
 @pytest.mark.parametrize(("moes_load", "speed"), sorted(ROUGH_JFO_POINTS))
 def test_rough_jfo_cold_solve_from_the_mixed_start(rough_contact, moes_load, speed):
     w = moes_load * math.sqrt(ETA * 2.0 * speed / (E_REDUCED * R)) * E_REDUCED * R
-    settings = replace(E.STEADY_DEFAULT_SETTINGS, cavitation="jfo")
-    sol = E.solve_steady(rough_contact, w, speed, settings)
+    settings = replace(STEADY_DEFAULT_SETTINGS, cavitation="jfo")
+    sol = solve_steady(rough_contact, w, speed, settings)
     assert sol.newton.converged and sol.newton.coarse_iterations == 0
     assert sol.newton.iterations <= ROUGH_JFO_POINTS[(moes_load, speed)]
     # the same solution as from the dry-contact guess (the start before the mixed one)
-    disc = E._discretise(rough_contact, sol.settings, w, speed)
-    old = E.solve_steady(
-        rough_contact, w, speed, sol.settings, initial_unknowns=disc.contact_guess(math.pi / 2, 1.0)
-    )
+    disc = discretise(rough_contact, sol.settings, w, speed)
+    guess = contact_guess(disc, math.pi / 2, 1.0)
+    old = solve_steady(rough_contact, w, speed, sol.settings, initial_unknowns=guess)
     assert old.newton.iterations >= sol.newton.iterations
     for name in ("central_film_thickness_m", "min_film_thickness_m", "max_total_pressure_Pa"):
         assert getattr(sol.summary, name) == pytest.approx(getattr(old.summary, name), rel=1e-8)
@@ -185,9 +207,9 @@ def test_steady_newton_factors_the_exact_jacobian(rough_contact, monkeypatch, mo
     # the chord iteration's dropped asperity couplings (JFO_COUPLING_DROP_FRACTION) make a
     # full Newton's last iterations linear; the steady solve factors the exact Jacobian
     w = moes_load * math.sqrt(ETA * 2.0 * speed / (E_REDUCED * R)) * E_REDUCED * R
-    settings = replace(E.STEADY_DEFAULT_SETTINGS, cavitation="jfo")
+    settings = replace(STEADY_DEFAULT_SETTINGS, cavitation="jfo")
     calls = []
-    factorise = E._Factorisation.factorise_jfo
+    factorise = Factorisation.factorise_jfo
 
     def spy(self, parts, exact=False):
         calls.append(exact)
@@ -195,13 +217,13 @@ def test_steady_newton_factors_the_exact_jacobian(rough_contact, monkeypatch, mo
         if exact:  # nothing dropped: the factored parts are the Jacobian's
             assert self.schur["parts"] is parts
 
-    monkeypatch.setattr(E._Factorisation, "factorise_jfo", spy)
-    exact = E.solve_steady(rough_contact, w, speed, settings)
+    monkeypatch.setattr(Factorisation, "factorise_jfo", spy)
+    exact = solve_steady(rough_contact, w, speed, settings)
     assert calls and all(calls)
     monkeypatch.setattr(
-        E._Factorisation, "factorise_jfo", lambda self, parts, exact=False: factorise(self, parts)
+        Factorisation, "factorise_jfo", lambda self, parts, exact=False: factorise(self, parts)
     )
-    dropped = E.solve_steady(rough_contact, w, speed, settings)
+    dropped = solve_steady(rough_contact, w, speed, settings)
     assert exact.newton.converged and dropped.newton.converged
     # measured: 9 -> 8 at both points (benchmarks/ehl_steady_map.py --rough --cavitation jfo)
     assert exact.newton.iterations <= dropped.newton.iterations - 1
@@ -215,10 +237,10 @@ def test_jfo_content_projection_keeps_the_solution_in_fewer_iterations(
     rough_contact, monkeypatch, moes_load, speed
 ):
     w = moes_load * math.sqrt(ETA * 2.0 * speed / (E_REDUCED * R)) * E_REDUCED * R
-    settings = replace(E.STEADY_DEFAULT_SETTINGS, cavitation="jfo")
-    projected = E.solve_steady(rough_contact, w, speed, settings)
-    monkeypatch.setattr(E, "JFO_NEWTON_CONTENT_RANGE", (-math.inf, math.inf))
-    free = E.solve_steady(rough_contact, w, speed, settings)
+    settings = replace(STEADY_DEFAULT_SETTINGS, cavitation="jfo")
+    projected = solve_steady(rough_contact, w, speed, settings)
+    monkeypatch.setattr(newton, "JFO_NEWTON_CONTENT_RANGE", (-math.inf, math.inf))
+    free = solve_steady(rough_contact, w, speed, settings)
     assert projected.newton.converged and free.newton.converged
     # measured: 11 -> 9 and 10 -> 8 (benchmarks/ehl_steady_map.py --rough --cavitation jfo)
     assert projected.newton.iterations <= free.newton.iterations - 2
@@ -234,10 +256,10 @@ def test_mixed_guess_carries_the_load_with_the_asperity_film(rough_contact):
     # M = 10000 at 0.5 mm/s: the asperities carry ~98 % of the load (lambda 0.33)
     speed = 5e-4
     w = 10000.0 * math.sqrt(ETA * 2.0 * speed / (E_REDUCED * R)) * E_REDUCED * R
-    settings = replace(E.STEADY_DEFAULT_SETTINGS, cavitation="jfo")
-    sol = E.solve_steady(rough_contact, w, speed, settings)
-    disc = E._discretise(rough_contact, sol.settings, w, speed)
-    guess = disc.mixed_guess(math.pi / 2, 1.0)
+    settings = replace(STEADY_DEFAULT_SETTINGS, cavitation="jfo")
+    sol = solve_steady(rough_contact, w, speed, settings)
+    disc = discretise(rough_contact, sol.settings, w, speed)
+    guess = mixed_guess(disc, math.pi / 2, 1.0)
     assert disc.load_weights @ guess[: disc.n] == pytest.approx(math.pi / 2, rel=1e-3)
     film = disc.film(guess)
     pressure = guess[: disc.n] - disc.asperity(film)[0]
@@ -245,9 +267,9 @@ def test_mixed_guess_carries_the_load_with_the_asperity_film(rough_contact):
     converged = disc.film(sol.unknowns)
     assert np.min(film) == pytest.approx(np.min(converged), rel=0.05)  # 2 sigma was 6x
     # a smooth contact: the dry-contact guess itself
-    smooth = E._discretise(E.LineContact(R, E_REDUCED, ETA), sol.settings, w, speed)
+    smooth = discretise(LineContact(R, E_REDUCED, ETA), sol.settings, w, speed)
     assert np.array_equal(
-        smooth.mixed_guess(math.pi / 2, 1.0), smooth.contact_guess(math.pi / 2, 1.0)
+        mixed_guess(smooth, math.pi / 2, 1.0), contact_guess(smooth, math.pi / 2, 1.0)
     )
 
 
@@ -259,24 +281,24 @@ def test_a_failed_steady_solve_says_when_moes_m_is_outside_the_verified_range(
 
     # 35 kN/m on the knee pair: M = 1.8e5 at 1e-9 m/s (measured to fail), 26 at 0.05 m/s
     moes_load = 35e3 / (E_REDUCED * R) * (2.0 * ETA * speed / (E_REDUCED * R)) ** -0.5
-    low, high = E.STEADY_VERIFIED_MOES_RANGE
+    low, high = STEADY_VERIFIED_MOES_RANGE
     assert (not low <= moes_load <= high) is outside
 
     def not_converged(disc, initial_unknowns, cond):  # the failure itself is not under test
-        report = E.NewtonReport(message="no convergence (stub)")
+        report = NewtonReport(message="no convergence (stub)")
         report.last_correction = 1.0
-        return disc.hertz_guess(cond.load, cond.entrainment), report
+        return hertz_guess(disc, cond.load, cond.entrainment), report
 
-    monkeypatch.setattr(E, "_solve_steady_robust", not_converged)
+    monkeypatch.setattr(steady, "solve_steady_robust", not_converged)
     with pytest.raises(ConvergenceError) as failure:
-        E.solve_steady(rough_contact, 35e3, speed)
+        solve_steady(rough_contact, 35e3, speed)
     message = str(failure.value)
     assert message.startswith("steady EHL solve did not converge: no convergence (stub)")
     assert ("outside the range the steady solver is verified for" in message) is outside
     if outside:
         assert f"M = {moes_load:.3g}" in message and "--initial-separation" in message
     # a dry contact has no Moes parameter: no hint
-    assert E._outside_verified_range(replace(rough_contact, lubricated=False), 35e3, speed) == ""
+    assert outside_verified_range(replace(rough_contact, lubricated=False), 35e3, speed) == ""
 
 
 @pytest.mark.parametrize(
@@ -293,11 +315,11 @@ def test_cavitated_outlet_start_keeps_the_solution_in_fewer_iterations(
 ):
     contact = request.getfixturevalue(contact_name)
     w = moes_load * math.sqrt(ETA * 2.0 * abs(speed) / (E_REDUCED * R)) * E_REDUCED * R
-    sol = E.solve_steady(contact, w, speed)
+    sol = solve_steady(contact, w, speed)
     # the start itself: theta H = H_e downstream of the last pressurised node, Q kept
-    disc = E._discretise(contact, sol.settings, w, abs(speed))
-    cond = E._Conditions(entrainment=math.copysign(1.0, speed), load=math.pi / 2)
-    start = disc.cold_start(cond)
+    disc = discretise(contact, sol.settings, w, abs(speed))
+    cond = Conditions(entrainment=math.copysign(1.0, speed), load=math.pi / 2)
+    start = cold_start(disc, cond)
     n = disc.n
     film = disc.film(start)
     fluid = start[:n] - disc.asperity(film)[0]
@@ -310,8 +332,8 @@ def test_cavitated_outlet_start_keeps_the_solution_in_fewer_iterations(
     upstream = np.setdiff1d(np.arange(n), downstream)
     assert np.all(content[upstream] == 1.0)
     # against the full-film start: the same solution, fewer iterations
-    monkeypatch.setattr(E.LineContactDiscretisation, "outlet_content_guess", lambda s, z, u: z)
-    full = E.solve_steady(contact, w, speed)
+    monkeypatch.setattr(guesses, "outlet_content_guess", lambda disc, z, u: z)
+    full = solve_steady(contact, w, speed)
     assert sol.newton.converged and full.newton.converged
     assert sol.newton.iterations <= full.newton.iterations - fewer
     for name in ("central_film_thickness_m", "min_film_thickness_m", "max_total_pressure_Pa"):

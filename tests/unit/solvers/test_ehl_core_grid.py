@@ -7,17 +7,21 @@ import dataclasses
 import numpy as np
 import pytest
 
-from kneetribo.solvers import ehl_line as E
+from kneetribo.solvers.ehl.contact import GRID_KINDS, STEADY_DEFAULT_SETTINGS, SolverSettings
+from kneetribo.solvers.ehl.discretisation import CORE_GRID_FILM_ZONES, discretise
+from kneetribo.solvers.ehl.grid import CORE_GRID_CELL_FRACTION, CORE_GRID_HALF_WIDTH, core_grid
+from kneetribo.solvers.ehl.steady import solve_steady
+from kneetribo.solvers.ehl.transient import solve_transient
 
 
 def test_core_grid_is_uniform_in_the_core_and_geometric_outside():
-    x = E.core_grid(201, -4.0, 4.0)
+    x = core_grid(201, -4.0, 4.0)
     s = np.diff(x)
     assert x.size == 201 and x[0] == -4.0 and x[-1] == 4.0 and np.all(s > 0)
     assert 0.0 in x
     np.testing.assert_allclose(x, -x[::-1], atol=1e-14)  # symmetric domain: symmetric grid
-    core = np.abs(x) <= E.CORE_GRID_HALF_WIDTH + 1e-12
-    core_cells = int(round(E.CORE_GRID_CELL_FRACTION * 200))
+    core = np.abs(x) <= CORE_GRID_HALF_WIDTH + 1e-12
+    core_cells = int(round(CORE_GRID_CELL_FRACTION * 200))
     assert core.sum() == core_cells + 1
     np.testing.assert_allclose(s[core[:-1] & core[1:]], 2 * 1.2 / core_cells, rtol=1e-12)
     # outside: a geometric progression whose first step continues the core's spacing
@@ -29,21 +33,21 @@ def test_core_grid_is_uniform_in_the_core_and_geometric_outside():
 
 
 def test_core_grid_on_a_domain_no_wider_than_the_core_is_uniform():
-    np.testing.assert_allclose(E.core_grid(51, -1.0, 1.0), np.linspace(-1.0, 1.0, 51))
+    np.testing.assert_allclose(core_grid(51, -1.0, 1.0), np.linspace(-1.0, 1.0, 51))
     np.testing.assert_allclose(
-        E.core_grid(51, -3.0, 3.0, core_half_width=5.0), np.linspace(-3.0, 3.0, 51)
+        core_grid(51, -3.0, 3.0, core_half_width=5.0), np.linspace(-3.0, 3.0, 51)
     )
 
 
 def test_core_widens_for_a_thick_initial_film(smooth_contact, knee):
     # a squeeze from 20 um: H = h R/a² ~ 0.17, the pressure zone ~ sqrt(2H) ~ 0.6 a wide;
     # the core is 4 of those (2.3 a) instead of 1.2
-    settings = E.SolverSettings(grid="core", nodes=201)
+    settings = SolverSettings(grid="core", nodes=201)
     w = knee.load_per_length_N_per_m
-    plain = E._discretise(smooth_contact, settings, w, 0.05)
-    thick = E._discretise(smooth_contact, settings, w, 0.05, film_hint_m=20e-6)
+    plain = discretise(smooth_contact, settings, w, 0.05)
+    thick = discretise(smooth_contact, settings, w, 0.05, film_hint_m=20e-6)
     film = 20e-6 / thick.scales.film_m
-    core = E.CORE_GRID_FILM_ZONES * np.sqrt(2 * film)
+    core = CORE_GRID_FILM_ZONES * np.sqrt(2 * film)
     assert 1.2 < core < 4.0
     assert np.min(np.diff(plain.x)) == pytest.approx(2.4 / 140, rel=1e-9)
     assert np.min(np.diff(thick.x)) == pytest.approx(2 * core / 140, rel=1e-9)
@@ -51,10 +55,10 @@ def test_core_widens_for_a_thick_initial_film(smooth_contact, knee):
 
 def test_auto_is_the_default_grid_and_picks_graded_for_a_narrow_load_range():
     from kneetribo.examples import gait_like_cycle
-    from kneetribo.solvers.ehl_stepper import AUTO_GRID_MIN_EDGE_RATIO, automatic_grid
+    from kneetribo.solvers.ehl.grid import AUTO_GRID_MIN_EDGE_RATIO, automatic_grid
 
-    assert E.SolverSettings().grid == "auto"
-    assert E.STEADY_DEFAULT_SETTINGS.grid == "graded"
+    assert SolverSettings().grid == "auto"
+    assert STEADY_DEFAULT_SETTINGS.grid == "graded"
     assert automatic_grid(np.full(5, 35e3)) == "graded"
     # the Hertz half-width goes as sqrt(w): the edges' band is sqrt(w_min / w_max) wide
     ratio = AUTO_GRID_MIN_EDGE_RATIO**2
@@ -68,7 +72,7 @@ def test_auto_is_the_default_grid_and_picks_graded_for_a_narrow_load_range():
 def test_the_cli_offers_every_grid_kind():
     from kneetribo.cli.ehl import _GRID_CHOICES
 
-    assert set(_GRID_CHOICES) == set(E.GRID_KINDS)
+    assert set(_GRID_CHOICES) == set(GRID_KINDS)
 
 
 def test_smooth_gait_cycle_completes_on_the_core_grid():
@@ -96,12 +100,12 @@ def test_a_stalled_run_is_repeated_on_a_finer_grid(smooth_contact):
 
     t = np.linspace(0.0, 1.0, 201)
     w, u = np.full_like(t, 300e3), 0.05 * np.cos(2.0 * np.pi * t)
-    core = E.SolverSettings(grid="core")
+    core = SolverSettings(grid="core")
     with pytest.raises(ConvergenceError) as stalled:
-        E.solve_transient(smooth_contact, t, w, u, settings=core, refine_on_stall=False)
+        solve_transient(smooth_contact, t, w, u, settings=core, refine_on_stall=False)
     assert stalled.value.partial.status == "stalled"
     assert stalled.value.partial.settings.nodes == 201
-    sol = E.solve_transient(smooth_contact, t, w, u, settings=core)
+    sol = solve_transient(smooth_contact, t, w, u, settings=core)
     assert sol.completed and sol.settings.nodes == 401
     assert "stalled at t = " in sol.start_note and "on 401" in sol.start_note
     assert sol.profiles.x_m.size == 401
@@ -109,10 +113,10 @@ def test_a_stalled_run_is_repeated_on_a_finer_grid(smooth_contact):
     # the default grid of a constant load is graded at its Hertz edges: no stall on 201
     # nodes (measured 273 steps), and the start's central film within 0.5 % of the steady
     # solve's (measured -0.2 %; the core grid: -9.2 % on 401 nodes, -1.8 % on 801)
-    graded = E.solve_transient(smooth_contact, t, w, u, refine_on_stall=False)
+    graded = solve_transient(smooth_contact, t, w, u, refine_on_stall=False)
     assert graded.completed and graded.settings.grid == "graded"
     assert graded.settings.nodes == 201
-    steady = E.solve_steady(smooth_contact, 300e3, 0.05).summary.central_film_thickness_m
+    steady = solve_steady(smooth_contact, 300e3, 0.05).summary.central_film_thickness_m
     start = graded.summary.central_film_thickness_m[0]
     assert start == pytest.approx(steady, rel=5e-3)
     assert sol.summary.central_film_thickness_m[0] < 0.95 * steady

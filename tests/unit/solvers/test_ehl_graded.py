@@ -10,7 +10,10 @@ import numpy as np
 import pytest
 
 from kneetribo.physics.elasticity import hertz_deformation_inside, nonuniform_influence_matrix
-from kneetribo.solvers import ehl_line as E
+from kneetribo.solvers.ehl.contact import LineContact, SolverSettings
+from kneetribo.solvers.ehl.discretisation import discretise
+from kneetribo.solvers.ehl.grid import graded_grid
+from kneetribo.solvers.ehl.steady import solve_steady
 
 R, E_REDUCED, ETA, SPEED = 0.1102, 1.669e9, 0.1, 0.05
 
@@ -25,21 +28,21 @@ def _load_for(moes_load: float, speed: float = SPEED) -> float:
 
 
 def _solve(moes_load: float, nodes: int, **kw):
-    settings = E.SolverSettings(nodes=nodes, grid="graded", adaptive_domain=True, **kw)
-    contact = E.LineContact(R, E_REDUCED, ETA)
-    return E.solve_steady(contact, _load_for(moes_load), SPEED, settings)
+    settings = SolverSettings(nodes=nodes, grid="graded", adaptive_domain=True, **kw)
+    contact = LineContact(R, E_REDUCED, ETA)
+    return solve_steady(contact, _load_for(moes_load), SPEED, settings)
 
 
 def test_graded_grid_has_its_ends_a_centre_node_and_mirrors_exactly():
     for film in (1.3, 1.8e-2, 2.6e-4, 1.6e-5):
-        x = E.graded_grid(201, -1.5, 1.25, film)
+        x = graded_grid(201, -1.5, 1.25, film)
         assert x[0] == -1.5 and x[-1] == 1.25 and 0.0 in x
         assert np.all(np.diff(x) > 0)
-        mirrored = E.graded_grid(201, -1.25, 1.5, film)
+        mirrored = graded_grid(201, -1.25, 1.5, film)
         assert np.array_equal(mirrored, -x[::-1])
     # thinner film: finer at the Hertz edges
-    fine = np.diff(E.graded_grid(201, -1.5, 1.25, 1.6e-5)).min()
-    coarse = np.diff(E.graded_grid(201, -1.5, 1.25, 1.8e-2)).min()
+    fine = np.diff(graded_grid(201, -1.5, 1.25, 1.6e-5)).min()
+    coarse = np.diff(graded_grid(201, -1.5, 1.25, 1.8e-2)).min()
     assert fine < 0.1 * coarse
 
 
@@ -62,10 +65,10 @@ def test_nonuniform_kernel_deforms_the_hertz_pressure_as_the_closed_form():
 def test_graded_jacobian_matches_finite_differences(
     smooth_contact, knee, cavitation, direction, check_jacobian
 ):
-    settings = E.SolverSettings(
+    settings = SolverSettings(
         nodes=31, grid="graded", domain_start=-2.5, domain_end=1.5, cavitation=cavitation
     )
-    disc = E._discretise(smooth_contact, settings, knee.load_per_length_N_per_m, 0.05)
+    disc = discretise(smooth_contact, settings, knee.load_per_length_N_per_m, 0.05)
     assert np.ptp(np.diff(disc.x)) > 0.5 * np.diff(disc.x).max()  # really non-uniform
     check_jacobian(disc, direction, 2)
 
@@ -84,7 +87,7 @@ def test_graded_jfo_conserves_mass_and_agrees_with_the_penalty():
 
 
 def test_steady_default_is_the_graded_adaptive_grid():
-    sol = E.solve_steady(E.LineContact(R, E_REDUCED, ETA), _load_for(26.0), SPEED)
+    sol = solve_steady(LineContact(R, E_REDUCED, ETA), _load_for(26.0), SPEED)
     assert sol.settings.grid == "graded" and sol.settings.adaptive_domain
     assert sol.settings.nodes == 201
     assert sol.newton.converged and sol.newton.iterations <= 15
@@ -123,9 +126,9 @@ def test_graded_grid_over_a_band_of_edges():
     # a transient run's Hertz edges range over inner <= |X| <= outer: the density is flat over
     # that band and falls away from it; the band (1, 1) is the one-load grid, to the bit
     film = 1e-3
-    plain = E.graded_grid(201, -4.0, 4.0, film)
-    np.testing.assert_array_equal(E.graded_grid(201, -4.0, 4.0, film, (1.0, 1.0)), plain)
-    x = E.graded_grid(201, -4.0, 4.0, film, (0.8, 1.0))
+    plain = graded_grid(201, -4.0, 4.0, film)
+    np.testing.assert_array_equal(graded_grid(201, -4.0, 4.0, film, (1.0, 1.0)), plain)
+    x = graded_grid(201, -4.0, 4.0, film, (0.8, 1.0))
     s = np.diff(x)
     assert x.size == 201 and x[0] == -4.0 and x[-1] == 4.0 and 0.0 in x and np.all(s > 0)
     np.testing.assert_allclose(x, -x[::-1], atol=1e-12)

@@ -8,8 +8,27 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from kneetribo.solvers import ehl_line as E
-from kneetribo.solvers.ehl_balance import mass_balance
+from kneetribo.solvers.ehl import linalg
+from kneetribo.solvers.ehl.balance import mass_balance
+from kneetribo.solvers.ehl.contact import (
+    CAVITATION_MODELS,
+    STEADY_DEFAULT_SETTINGS,
+    Conditions,
+    LineContact,
+    SolverSettings,
+    TimeSettings,
+)
+from kneetribo.solvers.ehl.discretisation import discretise
+from kneetribo.solvers.ehl.linalg import JFO_COUPLING_DROP_FRACTION, Factorisation, JfoJacobian
+from kneetribo.solvers.ehl.newton import (
+    JFO_ROW_UPDATE_CHANGE,
+    JFO_ROW_UPDATE_MAX,
+    newton_chord,
+    solve_with_fresh_complementarity,
+)
+from kneetribo.solvers.ehl.start import contact_guess, hertz_guess
+from kneetribo.solvers.ehl.steady import solve_steady, solve_steady_state
+from kneetribo.solvers.ehl.transient import solve_transient
 
 from .conftest import _entrainment_for_moes_load
 
@@ -20,9 +39,9 @@ def test_jfo_jacobian_matches_finite_differences(
     smooth_contact, rough_contact, knee, rough, direction, check_jacobian
 ):
     contact = rough_contact if rough else smooth_contact
-    disc = E._discretise(
+    disc = discretise(
         contact,
-        E.SolverSettings(grid="core", nodes=31, cavitation="jfo"),
+        SolverSettings(grid="core", nodes=31, cavitation="jfo"),
         knee.load_per_length_N_per_m,
         0.05,
     )
@@ -33,12 +52,12 @@ def test_jfo_is_the_default_everywhere():
     from kneetribo.cli.ehl import _CAVITATION_CHOICES
     from kneetribo.study.config_models import SolverConfig
 
-    assert E.SolverSettings(grid="core").cavitation == "jfo"
-    assert E.STEADY_DEFAULT_SETTINGS.cavitation == "jfo"
+    assert SolverSettings(grid="core").cavitation == "jfo"
+    assert STEADY_DEFAULT_SETTINGS.cavitation == "jfo"
     assert SolverConfig().cavitation == "jfo"
-    assert set(_CAVITATION_CHOICES) == set(E.CAVITATION_MODELS)
+    assert set(_CAVITATION_CHOICES) == set(CAVITATION_MODELS)
     with pytest.raises(ValueError):
-        E.SolverSettings(grid="core", cavitation="elrod")
+        SolverSettings(grid="core", cavitation="elrod")
 
 
 @pytest.mark.parametrize("moes_load", [10.0, 100.0])
@@ -46,11 +65,11 @@ def test_steady_jfo_agrees_with_penalty_and_conserves_mass(smooth_contact, knee,
     w = knee.load_per_length_N_per_m
     u = _entrainment_for_moes_load(moes_load)
     sols = {
-        cav: E.solve_steady(
+        cav: solve_steady(
             smooth_contact,
             w,
             u,
-            E.SolverSettings(grid="core", nodes=401, adaptive_domain=True, cavitation=cav),
+            SolverSettings(grid="core", nodes=401, adaptive_domain=True, cavitation=cav),
         )
         for cav in ("penalty", "jfo")
     }
@@ -80,13 +99,13 @@ def test_transient_reversal_conserves_mass(smooth_contact, knee):
     u = u0 * np.cos(2 * np.pi * t / 0.5)
     out = {}
     for cav in ("penalty", "jfo"):
-        out[cav] = E.solve_transient(
+        out[cav] = solve_transient(
             smooth_contact,
             t,
             np.full_like(t, w),
             u,
-            settings=E.SolverSettings(grid="core", nodes=101, cavitation=cav),
-            time_settings=E.TimeSettings(min_steps=100),  # default Newton tolerance
+            settings=SolverSettings(grid="core", nodes=101, cavitation=cav),
+            time_settings=TimeSettings(min_steps=100),  # default Newton tolerance
         )
     jfo, pen = mass_balance(out["jfo"]), mass_balance(out["penalty"])
     # measured: jfo max 4.9e-8 (the mass-residual stop, JFO_MASS_TOLERANCE); penalty 7.4e-2,
@@ -119,14 +138,14 @@ def test_rigid_jfo_matches_martin_with_the_reynolds_outlet(knee):
 
     from .test_ehl_limits import _martin_finite_inlet
 
-    contact = E.LineContact(
+    contact = LineContact(
         knee.radius_m, knee.reduced_modulus_Pa, knee.viscosity_Pa_s, elastic=False
     )
     w, u = 1e4, 0.0566
-    settings = E.SolverSettings(
+    settings = SolverSettings(
         grid="core", nodes=401, domain_start=-4.0, domain_end=1.5, cavitation="jfo"
     )
-    sol = E.solve_steady(contact, w, u, settings)
+    sol = solve_steady(contact, w, u, settings)
     x, h = sol.profiles.x_m, sol.profiles.film_thickness_m
     h0, p_max = _martin_finite_inlet(x[0], w, u, knee.viscosity_Pa_s, knee.radius_m)
     assert float(sol.summary.central_film_thickness_m) == pytest.approx(h0, rel=5e-3)
@@ -154,7 +173,7 @@ def test_rigid_jfo_matches_martin_with_the_reynolds_outlet(knee):
 
 
 def test_jfo_restart_is_bitwise_the_uninterrupted_run(smooth_contact, knee, tmp_path):
-    from kneetribo.solvers.ehl_stepper import RunStatus, TransientStepper
+    from kneetribo.solvers.ehl.transient import RunStatus, TransientStepper
 
     w = knee.load_per_length_N_per_m
     t = np.linspace(0.0, 0.2, 41)
@@ -166,8 +185,8 @@ def test_jfo_restart_is_bitwise_the_uninterrupted_run(smooth_contact, knee, tmp_
             t,
             np.full_like(t, w),
             u,
-            settings=E.SolverSettings(grid="core", nodes=101, cavitation="jfo"),
-            time_settings=E.TimeSettings(min_steps=40),
+            settings=SolverSettings(grid="core", nodes=101, cavitation="jfo"),
+            time_settings=TimeSettings(min_steps=40),
         )
 
     whole = stepper()
@@ -186,10 +205,10 @@ def test_jfo_restart_is_bitwise_the_uninterrupted_run(smooth_contact, knee, tmp_
 
 def test_jfo_steady_starts_from_a_penalty_solution(smooth_contact, knee):
     w, u = knee.load_per_length_N_per_m, _entrainment_for_moes_load(10.0)
-    settings = E.SolverSettings(grid="core", nodes=201, domain_start=-6.0, domain_end=3.0)
-    penalty = E.solve_steady(smooth_contact, w, u, settings)
-    cold = E.solve_steady(smooth_contact, w, u, replace(settings, cavitation="jfo"))
-    warm = E.solve_steady(
+    settings = SolverSettings(grid="core", nodes=201, domain_start=-6.0, domain_end=3.0)
+    penalty = solve_steady(smooth_contact, w, u, settings)
+    cold = solve_steady(smooth_contact, w, u, replace(settings, cavitation="jfo"))
+    warm = solve_steady(
         smooth_contact, w, u, replace(settings, cavitation="jfo"), initial_unknowns=penalty.unknowns
     )
     assert warm.unknowns.size == 2 * 201 + 1
@@ -211,22 +230,22 @@ def test_jfo_schur_solve_equals_the_full_solve(
     the default drop, the solve is the full solve of the factored parts, which differ from
     the exact Jacobian only in the dropped (small) couplings."""
     contact = rough_contact if rough else smooth_contact
-    disc = E._discretise(
+    disc = discretise(
         contact,
-        E.SolverSettings(grid="core", nodes=61, cavitation="jfo"),
+        SolverSettings(grid="core", nodes=61, cavitation="jfo"),
         knee.load_per_length_N_per_m,
         0.05,
     )
     n = disc.n
     rng = np.random.default_rng(3)
-    cond = E._Conditions(direction, math.pi / 2, 3.0, 0.1 * rng.random(n))
+    cond = Conditions(direction, math.pi / 2, 3.0, 0.1 * rng.random(n))
     if converged:
-        cond = E._Conditions(direction, math.pi / 2)
-        z, rep = E._solve_steady_state(disc, disc.hertz_guess(math.pi / 2, 1.0), cond)
+        cond = Conditions(direction, math.pi / 2)
+        z, rep = solve_steady_state(disc, hertz_guess(disc, math.pi / 2, 1.0), cond)
         assert rep.converged
         z = z + 1e-3 * rng.standard_normal(z.size) * np.abs(z)  # off the solution a little
     else:
-        z = disc.contact_guess(math.pi / 2, 1.0)
+        z = contact_guess(disc, math.pi / 2, 1.0)
         z[:n] += 0.05 * rng.standard_normal(n)
         z[n : 2 * n] = 1.0 - 0.5 * rng.random(n)
         z[n : 2 * n][rng.random(n) < 0.3] = 1.0  # full-film nodes too
@@ -234,26 +253,26 @@ def test_jfo_schur_solve_equals_the_full_solve(
     parts = disc.jfo_jacobian(fields, cond)
     jac = disc.jacobian(fields, cond)
     np.testing.assert_array_equal(parts.full(), jac)
-    again = E._JfoJacobian.from_full(jac, disc.kernel)  # the checkpoint's round trip
+    again = JfoJacobian.from_full(jac, disc.kernel)  # the checkpoint's round trip
     for name in ("top", "pivot_q", "pivot_theta", "asperity_slope"):
         np.testing.assert_array_equal(getattr(again, name), getattr(parts, name))
     assert again.theta.keys() == parts.theta.keys()
     for o, band in parts.theta.items():
         np.testing.assert_array_equal(again.theta[o], band)
-    dropped = E._Factorisation()
+    dropped = Factorisation()
     dropped.factorise_jfo(parts)  # the default: negligible couplings out of the factors
     used = dropped.schur["parts"]
     off = used.asperity_slope != parts.asperity_slope
     np.testing.assert_array_equal(used.asperity_slope[off], 0.0)
     weak = np.abs(parts.asperity_slope) * np.max(np.abs(disc.kernel), axis=1)
     pivots = np.where(dropped.schur["cav"], parts.pivot_q, parts.pivot_theta)
-    assert np.all(weak[off] < E.JFO_COUPLING_DROP_FRACTION * np.abs(pivots[off]))
-    used_full = E._Factorisation()
+    assert np.all(weak[off] < JFO_COUPLING_DROP_FRACTION * np.abs(pivots[off]))
+    used_full = Factorisation()
     used_full.factorise(used.full())
     expected, got = used_full.solve(r), dropped.solve(r)
     assert np.max(np.abs(got - expected)) <= 1e-10 * np.max(np.abs(expected))
-    monkeypatch.setattr(E, "JFO_COUPLING_DROP_FRACTION", 0.0)
-    full, schur = E._Factorisation(), E._Factorisation()
+    monkeypatch.setattr(linalg, "JFO_COUPLING_DROP_FRACTION", 0.0)
+    full, schur = Factorisation(), Factorisation()
     full.factorise(jac)
     schur.factorise_jfo(parts)
     assert schur.schur["parts"] is parts
@@ -281,23 +300,23 @@ def test_jfo_chord_row_update_equals_the_updated_jacobian(
     """The chord correction with fresh complementarity rows (Woodbury on the Schur factors)
     is the solve with the factored Jacobian whose rows of the changed nodes are replaced by
     the current ones (the factored Jacobian: the exact one less the dropped asperity
-    couplings, :data:`~kneetribo.solvers.ehl_line.JFO_COUPLING_DROP_FRACTION`)."""
+    couplings, :data:`~kneetribo.solvers.ehl.linalg.JFO_COUPLING_DROP_FRACTION`)."""
     contact = rough_contact if rough else smooth_contact
-    disc = E._discretise(
+    disc = discretise(
         contact,
-        E.SolverSettings(grid="core", nodes=61, cavitation="jfo"),
+        SolverSettings(grid="core", nodes=61, cavitation="jfo"),
         knee.load_per_length_N_per_m,
         0.05,
     )
     n = disc.n
     rng = np.random.default_rng(5)
-    cond = E._Conditions(1.0, math.pi / 2, 3.0, 0.1 * rng.random(n))
-    z = disc.contact_guess(math.pi / 2, 1.0)
+    cond = Conditions(1.0, math.pi / 2, 3.0, 0.1 * rng.random(n))
+    z = contact_guess(disc, math.pi / 2, 1.0)
     z[:n] += 0.05 * rng.standard_normal(n)
     z[n : 2 * n] = 1.0 - 0.5 * rng.random(n)
     _, fields = disc.residual(z, cond)
     jac = disc.jacobian(fields, cond)
-    factors = E._Factorisation()
+    factors = Factorisation()
     factors.factorise_jfo(disc.jfo_jacobian(fields, cond))
     # a few nodes across the Fischer–Burmeister corner: full film where they were cavitated
     z2 = z.copy()
@@ -308,12 +327,12 @@ def test_jfo_chord_row_update_equals_the_updated_jacobian(
     a_new, d_new = disc.complementarity_pivots(fields2)
     idx = np.arange(n)
     change = np.abs(a_new - jac[n + idx, idx]) + np.abs(d_new - jac[n + idx, n + idx])
-    changed = np.flatnonzero(change > E.JFO_ROW_UPDATE_CHANGE)
-    assert 0 < changed.size <= E.JFO_ROW_UPDATE_MAX
+    changed = np.flatnonzero(change > JFO_ROW_UPDATE_CHANGE)
+    assert 0 < changed.size <= JFO_ROW_UPDATE_MAX
     updated = factors.schur["parts"].full()
     updated[n + changed] = disc.jacobian(fields2, cond)[n + changed]
     expected = np.linalg.solve(updated, r2)
-    got = E._solve_with_fresh_complementarity(disc, factors, r2, fields2)
+    got = solve_with_fresh_complementarity(disc, factors, r2, fields2)
     assert np.max(np.abs(got - expected)) <= 1e-9 * np.max(np.abs(expected))
 
 
@@ -321,33 +340,33 @@ def test_jfo_chord_with_dropped_asperity_couplings_converges_to_the_same_state(
     rough_contact, knee, monkeypatch
 ):
     """Dropping the negligible asperity couplings from the factored matrix
-    (:data:`~kneetribo.solvers.ehl_line.JFO_COUPLING_DROP_FRACTION`) changes the chord
+    (:data:`~kneetribo.solvers.ehl.linalg.JFO_COUPLING_DROP_FRACTION`) changes the chord
     iteration, not what it converges to: from the same perturbed rough steady state both
     converge, to the same state within the Newton tolerance, with no more iterations."""
-    disc = E._discretise(
+    disc = discretise(
         rough_contact,
-        E.SolverSettings(grid="core", nodes=101, cavitation="jfo"),
+        SolverSettings(grid="core", nodes=101, cavitation="jfo"),
         knee.load_per_length_N_per_m,
         0.02,
     )
     n = disc.n
-    cond = E._Conditions(1.0, math.pi / 2)
-    z, rep = E._solve_steady_state(disc, disc.hertz_guess(math.pi / 2, 1.0), cond)
+    cond = Conditions(1.0, math.pi / 2)
+    z, rep = solve_steady_state(disc, hertz_guess(disc, math.pi / 2, 1.0), cond)
     assert rep.converged
     rng = np.random.default_rng(7)
     z0 = z.copy()
     z0[:n] *= 1.0 + 1e-3 * rng.standard_normal(n)
     tol = 1e-9
     results = {}
-    for fraction in (0.0, E.JFO_COUPLING_DROP_FRACTION):
-        monkeypatch.setattr(E, "JFO_COUPLING_DROP_FRACTION", fraction)
-        factors = E._Factorisation()
+    for fraction in (0.0, JFO_COUPLING_DROP_FRACTION):
+        monkeypatch.setattr(linalg, "JFO_COUPLING_DROP_FRACTION", fraction)
+        factors = Factorisation()
         factors.factorise_jfo(disc.jfo_jacobian(disc.residual(z0, cond)[1], cond))
         if fraction > 0.0:  # couplings were dropped: the test exercises the drop
             assert factors.schur["parts"].asperity_slope.tolist() != (
                 disc.jfo_jacobian(disc.residual(z0, cond)[1], cond).asperity_slope.tolist()
             )
-        results[fraction] = E._newton_chord(disc, z0, cond, factors, 30, tol)
+        results[fraction] = newton_chord(disc, z0, cond, factors, 30, tol)
     (z_exact, rep_exact), (z_drop, rep_drop) = results.values()
     assert rep_exact.converged and rep_drop.converged
     assert rep_drop.iterations <= rep_exact.iterations + 1

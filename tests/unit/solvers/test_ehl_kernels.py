@@ -1,6 +1,6 @@
 """The compiled kernels of the JFO chord iteration against the NumPy code they replace.
 
-:mod:`kneetribo.solvers.ehl_kernels` does the arithmetic of
+:mod:`kneetribo.solvers.ehl.kernels` does the arithmetic of
 :meth:`LineContactDiscretisation.residual`, :meth:`_Factorisation._solve_jfo`,
 :func:`_solve_with_fresh_complementarity` and the chord update in compiled loops; the
 NumPy code (``SolverSettings(kernels="numpy")``) is the reference. Piece by piece on
@@ -18,18 +18,29 @@ import pytest
 pytest.importorskip("numba")
 
 from kneetribo.parameters import asperity_set  # noqa: E402
-from kneetribo.solvers import ehl_kernels  # noqa: E402
-from kneetribo.solvers import ehl_line as E  # noqa: E402
-from kneetribo.solvers.ehl_stepper import RunStatus, TransientStepper  # noqa: E402
+from kneetribo.solvers.ehl import kernels, linalg, newton  # noqa: E402
+from kneetribo.solvers.ehl.contact import Conditions, LineContact, SolverSettings, TimeSettings
+from kneetribo.solvers.ehl.discretisation import (
+    CORRECTION_NORM_FLOOR,
+    LineContactDiscretisation,
+    discretise,
+)
+from kneetribo.solvers.ehl.linalg import Factorisation, kernel_module, resolve_kernels
+from kneetribo.solvers.ehl.newton import (
+    FILM_THINNING_LIMIT,
+    damped_update,
+)
+from kneetribo.solvers.ehl.start import hertz_guess
+from kneetribo.solvers.ehl.transient import RunStatus, TransientStepper
 
-LIMITS = (E.FILM_THINNING_LIMIT, E.CORRECTION_NORM_FLOOR)
+LIMITS = (FILM_THINNING_LIMIT, CORRECTION_NORM_FLOOR)
 
 
 def _run(gait_args, kernels: str, nodes: int = 101):
     stepper = TransientStepper(
         *gait_args,
-        settings=E.SolverSettings(nodes=nodes, kernels=kernels),
-        time_settings=E.TimeSettings(min_steps=100),
+        settings=SolverSettings(nodes=nodes, kernels=kernels),
+        time_settings=TimeSettings(min_steps=100),
     )
     assert stepper.run() == RunStatus.COMPLETED
     return stepper
@@ -40,7 +51,7 @@ def numpy_run_calls(gait_args):
     """Every 4th Woodbury chord solve of a NumPy run: its discretisation, the factors'
     state, the residual and fields, and the NumPy correction."""
     calls = []
-    original = E._solve_with_fresh_complementarity
+    original = newton.solve_with_fresh_complementarity
 
     def spy(disc, factors, r, fields):
         dz = original(disc, factors, r, fields)
@@ -49,11 +60,11 @@ def numpy_run_calls(gait_args):
             calls.append((disc, schur, factors.lu, factors.row_scale, r.copy(), fields, dz))
         return dz
 
-    E._solve_with_fresh_complementarity = spy
+    newton.solve_with_fresh_complementarity = spy
     try:
         stepper = _run(gait_args, "numpy")
     finally:
-        E._solve_with_fresh_complementarity = original
+        newton.solve_with_fresh_complementarity = original
     return stepper, calls[::4]
 
 
@@ -61,32 +72,32 @@ def numpy_run_calls(gait_args):
 def factorised_parts(gait_args):
     """Every 8th Jacobian a NumPy run factored (its parts, and ``exact``)."""
     seen = []
-    original = E._Factorisation.factorise_jfo
+    original = Factorisation.factorise_jfo
 
     def spy(self, parts, exact=False):
         seen.append((parts, exact))
         return original(self, parts, exact)
 
-    E._Factorisation.factorise_jfo = spy
+    Factorisation.factorise_jfo = spy
     try:
         _run(gait_args, "numpy")
     finally:
-        E._Factorisation.factorise_jfo = original
+        Factorisation.factorise_jfo = original
     return seen[::8]
 
 
 def _compiled_twin(disc):
     """A discretisation equal to ``disc`` but for its kernels (the compiled ones)."""
-    twin = E.LineContactDiscretisation(
+    twin = LineContactDiscretisation(
         disc.contact, dataclasses.replace(disc.settings, kernels="numba"), disc.scales
     )
-    assert twin.kernels is ehl_kernels and disc.kernels is None
+    assert twin.kernels is kernels and disc.kernels is None
     np.testing.assert_array_equal(twin.kernel, disc.kernel)
     return twin
 
 
 def _factors(schur, lu, row_scale, kernels):
-    factors = E._Factorisation(kernels)
+    factors = Factorisation(kernels)
     factors.schur, factors.lu, factors.row_scale = dict(schur), lu, row_scale
     return factors
 
@@ -95,21 +106,21 @@ def _factors(schur, lu, row_scale, kernels):
 @pytest.mark.parametrize("rough", [False, True])
 @pytest.mark.parametrize("entrainment", [0.7, -0.7, 0.0])
 def test_residual_fields_and_jacobian_match_numpy(rough, grid, entrainment):
-    contact = E.LineContact(
+    contact = LineContact(
         0.1102, 1.669e9, 0.1, 1.95e-6 if rough else 0.0, asperity_set("calibrated-marian2023")
     )
-    settings = E.SolverSettings(nodes=61, grid=grid, kernels="numpy")
-    disc = E._discretise(contact, settings, 35.3e3, 0.05)
+    settings = SolverSettings(nodes=61, grid=grid, kernels="numpy")
+    disc = discretise(contact, settings, 35.3e3, 0.05)
     twin = _compiled_twin(disc)
     rng = np.random.default_rng(3)
-    pressure = disc.hertz_guess(1.2, 1.0)[: disc.n] * (1 + 0.1 * rng.standard_normal(disc.n))
+    pressure = hertz_guess(disc, 1.2, 1.0)[: disc.n] * (1 + 0.1 * rng.standard_normal(disc.n))
     content = rng.uniform(0.3, 1.0, disc.n)
     # the separation: a thinnest film of one roughness (rough: asperity contact in the
     # middle, none far out) or of 2 film units (smooth)
     thinnest = float(disc.film(disc.state(pressure, 0.0, content)).min())
     z = disc.state(pressure, (disc.sigma if rough else 2.0) - thinnest, content)
     for history in (0.0, rng.standard_normal(disc.n)):
-        cond = E._Conditions(entrainment, 1.3, rate_coefficient=2.5, rate_history=history)
+        cond = Conditions(entrainment, 1.3, rate_coefficient=2.5, rate_history=history)
         r_np, f_np = disc.residual(z, cond)
         r_nb, f_nb = twin.residual(z, cond)
         flow = np.max(np.abs(f_np["flux"]))  # the balances are differences of fluxes
@@ -137,7 +148,7 @@ def test_schur_solve_matches_numpy(numpy_run_calls):
     assert any(s["c1"].size for _, s, *_ in calls) and any(s["fg"].size for _, s, *_ in calls)
     for _disc, schur, lu, row_scale, r, _fields, _dz in calls:
         x_np = _factors(schur, lu, row_scale, None).solve(r)
-        x_nb = _factors(schur, lu, row_scale, ehl_kernels).solve(r)
+        x_nb = _factors(schur, lu, row_scale, kernels).solve(r)
         np.testing.assert_allclose(x_nb, x_np, rtol=0, atol=1e-11 * np.max(np.abs(x_np)))
 
 
@@ -146,7 +157,7 @@ def test_schur_factorisation_matches_numpy(factorised_parts):
     assert any(exact for _, exact in factorised_parts)  # the steady start's full Newton
     dense_blocks = 0
     for parts, exact in factorised_parts:
-        numpy_factors, compiled = E._Factorisation(), E._Factorisation(ehl_kernels)
+        numpy_factors, compiled = Factorisation(), Factorisation(kernels)
         numpy_factors.factorise_jfo(parts, exact)
         compiled.factorise_jfo(parts, exact)
         a, b = numpy_factors.schur, compiled.schur
@@ -170,8 +181,8 @@ def test_woodbury_row_update_matches_numpy(numpy_run_calls):
     updated = 0
     for disc, schur, lu, row_scale, r, fields, dz in calls:
         twin = _compiled_twin(disc)
-        factors = _factors(schur, lu, row_scale, ehl_kernels)
-        dz_nb = E._solve_with_fresh_complementarity(twin, factors, r, fields)
+        factors = _factors(schur, lu, row_scale, kernels)
+        dz_nb = newton.solve_with_fresh_complementarity(twin, factors, r, fields)
         np.testing.assert_allclose(dz_nb, dz, rtol=0, atol=1e-10 * np.max(np.abs(dz)))
         updated += "update_columns" in factors.schur  # rows were updated, not only solved
     assert updated >= 10
@@ -184,14 +195,14 @@ def test_chord_update_matches_numpy(numpy_run_calls):
     for disc, _schur, _lu, _row_scale, _r, fields, dz in calls[:40]:
         z = rng.standard_normal(disc.size)
         for scale in (1.0, 1e3):  # 1e3: the film limit damps the step
-            z_np, size_np, damping_np = E._chord_update(disc, z, scale * dz, fields["h"])
-            z_nb, size_nb, damping_nb = ehl_kernels.chord_update(
+            z_np, size_np, damping_np = damped_update(disc, z, scale * dz, fields["h"])
+            z_nb, size_nb, damping_nb = kernels.chord_update(
                 z,
                 scale * dz,
                 fields["h"],
                 disc.kernel,
-                E.FILM_THINNING_LIMIT,
-                E.CORRECTION_NORM_FLOOR,
+                FILM_THINNING_LIMIT,
+                CORRECTION_NORM_FLOOR,
             )
             assert damping_nb == pytest.approx(damping_np, rel=1e-12)
             assert size_nb == pytest.approx(size_np, rel=1e-12)
@@ -216,26 +227,26 @@ def test_a_run_with_the_kernels_is_the_numpy_run_to_rounding(gait_args, numpy_ru
 
 
 def test_auto_resolves_to_what_is_installed(monkeypatch):
-    assert E.resolve_kernels("auto") == "numba"
-    assert E.resolve_kernels("numpy") == "numpy"
-    monkeypatch.setattr(E.importlib.util, "find_spec", lambda name: None)
-    assert E.resolve_kernels("auto") == "numpy"
+    assert resolve_kernels("auto") == "numba"
+    assert resolve_kernels("numpy") == "numpy"
+    monkeypatch.setattr(linalg.importlib.util, "find_spec", lambda name: None)
+    assert resolve_kernels("auto") == "numpy"
     with pytest.raises(ValueError, match="kernels must be one of"):
-        E.SolverSettings(kernels="fortran")
+        SolverSettings(kernels="fortran")
 
 
 def test_numba_requested_but_missing_says_what_to_install(monkeypatch):
     real_import = builtins.__import__
 
     def no_kernels(name, globals=None, locals=None, fromlist=(), level=0):
-        if name == "kneetribo.solvers" and fromlist and "ehl_kernels" in fromlist:
+        if name == "kneetribo.solvers.ehl" and fromlist and "kernels" in fromlist:
             raise ImportError("No module named 'numba'")
         return real_import(name, globals, locals, fromlist, level)
 
     monkeypatch.setattr(builtins, "__import__", no_kernels)
     with pytest.raises(ImportError, match=r"kneetribo\[fast\]"):
-        E.kernel_module("numba")
-    assert E.kernel_module("numpy") is None
+        kernel_module("numba")
+    assert kernel_module("numpy") is None
 
 
 def test_asperity_table_at_non_finite_films_matches_numpy():
@@ -243,11 +254,11 @@ def test_asperity_table_at_non_finite_films_matches_numpy():
     # table with it), films beyond the table carry no asperity pressure
     from kneetribo.physics import greenwood_tripp
 
-    table = greenwood_tripp._f52_table()
+    table = greenwood_tripp.f52_table()
     lam = np.array([1.0, np.nan, np.inf, -np.inf, 2.0, -1.0, 1e3])
     coefficients = np.vstack([table.c0, table.c1, table.c2, table.c3, table.c2_twice])
     args = (coefficients, table.lam0, table.step, float(table.log_f[0]), float(table.dlog_f[0]))
-    value, slope = ehl_kernels._f52_with_derivative(lam, *args)
+    value, slope = kernels.f52_with_derivative(lam, *args)
     expected_value, expected_slope = greenwood_tripp.f52_with_derivative(lam)
     np.testing.assert_allclose(value, expected_value, rtol=1e-13)
     np.testing.assert_allclose(slope, expected_slope, rtol=1e-13)
@@ -264,7 +275,7 @@ def test_woodbury_update_from_non_finite_solves_is_non_finite_not_an_error(numpy
     parts = schur["parts"]
     columns = np.full((disc.size, n), np.nan)
     changed = np.arange(3, dtype=np.intp)
-    dz = ehl_kernels.woodbury_correction(
+    dz = kernels.woodbury_correction(
         np.ones(disc.size), changed, columns, fb_p, fb_b, fields["dpa"], disc.kernel,
         parts.pivot_q, parts.pivot_theta, parts.asperity_slope,
     )  # fmt: skip
@@ -277,7 +288,7 @@ def test_kernels_divide_by_zero_as_numpy_does():
     n = 3
     schur = np.eye(n + 1)
     schur[1] = 0.0
-    scaled, row_scale, *_ = ehl_kernels.schur_finish(
+    scaled, row_scale, *_ = kernels.schur_finish(
         schur, np.zeros((n + 1, n + 1)), np.zeros((5, n)), np.eye(n),
         np.empty(0, dtype=np.intp), np.empty((0, n + 1), order="F"),
         np.empty(0, dtype=np.intp), np.ones(n), np.zeros(n), np.ones(n),

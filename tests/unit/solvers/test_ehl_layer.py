@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kneetribo.solvers.ehl_line import LineContact, SolverSettings, solve_steady, solve_transient
-from kneetribo.solvers.ehl_stepper import TransientStepper
+from kneetribo.solvers.ehl.contact import LineContact, SolverSettings
+from kneetribo.solvers.ehl.steady import solve_steady
+from kneetribo.solvers.ehl.transient import TransientStepper, solve_transient
 
 R, E_REDUCED, ETA = 0.1102, 1.669e9, 0.1
 # the uniform grid of the benchmark in docs/layer_elasticity.md

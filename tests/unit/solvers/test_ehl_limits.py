@@ -11,7 +11,8 @@ from scipy import integrate, optimize
 from kneetribo.physics.film_thickness import martin_film_thickness_m
 from kneetribo.physics.greenwood_tripp import AsperityParameters
 from kneetribo.physics.hertz import hertz_line_contact
-from kneetribo.solvers.ehl_line import LineContact, SolverSettings, solve_steady
+from kneetribo.solvers.ehl.contact import LineContact, SolverSettings
+from kneetribo.solvers.ehl.steady import solve_steady
 
 
 def _hertz_deviation(sol, knee, hertz_measures):

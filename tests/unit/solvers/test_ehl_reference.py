@@ -1,6 +1,6 @@
 """The fast solver against the dense reference implementation on the same grid (test oracle).
 
-Both solve the same discrete equations (``ehl_reference`` documents them and was written
+Both solve the same discrete equations (``ehl.reference`` documents them and was written
 without the fast solver's internals): the reference with the fluid pressure and the film as
 separate unknowns, explicit loops, a finite-difference Jacobian and the closed-form
 Greenwood–Tripp function instead of the table. Differences are then only Newton tolerances and
@@ -15,14 +15,10 @@ import numpy as np
 import pytest
 
 from kneetribo.parameters import asperity_set
-from kneetribo.solvers.ehl_line import (
-    LineContact,
-    SolverSettings,
-    TimeSettings,
-    solve_steady,
-    solve_transient,
-)
-from kneetribo.solvers.ehl_reference import reference_steady, reference_transient
+from kneetribo.solvers.ehl.contact import LineContact, SolverSettings, TimeSettings
+from kneetribo.solvers.ehl.reference import reference_steady, reference_transient
+from kneetribo.solvers.ehl.steady import solve_steady
+from kneetribo.solvers.ehl.transient import solve_transient
 
 
 def _differences(p_fast, pa_fast, h_fast, p_ref, pa_ref, h_ref):

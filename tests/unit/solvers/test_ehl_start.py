@@ -23,7 +23,8 @@ import pytest
 
 from kneetribo.errors import ConvergenceError
 from kneetribo.physics.film_thickness import rigid_squeeze_film_separation_m
-from kneetribo.solvers.ehl_line import LineContact, SolverSettings, solve_transient
+from kneetribo.solvers.ehl.contact import LineContact, SolverSettings
+from kneetribo.solvers.ehl.transient import solve_transient
 
 R, E_STIFF, ETA, W = 0.1102, 1.669e14, 0.1, 1000.0 / 0.0283
 H_INITIAL = 1e-7

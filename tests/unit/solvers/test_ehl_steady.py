@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kneetribo.solvers.ehl_line import LineContact, SolverSettings, solve_steady
-from kneetribo.solvers.ehl_reference import f52_closed_form
+from kneetribo.solvers.ehl.contact import LineContact, SolverSettings
+from kneetribo.solvers.ehl.reference import f52_closed_form
+from kneetribo.solvers.ehl.steady import solve_steady
 
 
 def test_mesh_convergence_is_second_order(rough_contact, knee, richardson):

@@ -12,8 +12,15 @@ import numpy as np
 import pytest
 
 from kneetribo.physics.film_thickness import moes_central_film_thickness_m, moes_parameters
-from kneetribo.solvers import ehl_line
-from kneetribo.solvers.ehl_line import LineContact, SolverSettings, solve_steady, steady_domain
+from kneetribo.solvers.ehl.contact import (
+    LineContact,
+    SolverSettings,
+    moes_central_film_dimensionless,
+)
+from kneetribo.solvers.ehl.discretisation import discretise
+from kneetribo.solvers.ehl.grid import DOMAIN_MIN_INLET, DOMAIN_MIN_OUTLET, steady_domain
+from kneetribo.solvers.ehl.start import GUESS_FILM_FACTOR, contact_guess
+from kneetribo.solvers.ehl.steady import solve_steady
 
 R, E_REDUCED, ETA = 0.1102, 1.669e9, 0.1
 
@@ -75,7 +82,7 @@ def test_steady_domain_follows_the_film():
     domains = [steady_domain(m) for m in (1.0, 10.0, 100.0, 1000.0, 10000.0)]
     starts = [d[0] for d in domains]
     assert starts == sorted(starts)  # the inlet shortens as the film thins
-    assert domains[-1] == (-ehl_line.DOMAIN_MIN_INLET, ehl_line.DOMAIN_MIN_OUTLET)
+    assert domains[-1] == (-DOMAIN_MIN_INLET, DOMAIN_MIN_OUTLET)
     # a rough film (floor in Hertz units) widens it again
     assert steady_domain(1000.0, film_floor=0.05)[0] < domains[-2][0]
 
@@ -85,10 +92,10 @@ def test_contact_guess_is_the_discrete_dry_contact_with_a_flat_gap():
     # the load is carried
     w, u = _load_for(1000.0, 5e-3), 5e-3
     settings = SolverSettings(grid="core", nodes=401, domain_start=-1.5, domain_end=1.25)
-    disc = ehl_line._discretise(LineContact(R, E_REDUCED, ETA), settings, w, u)
-    z = disc.contact_guess(math.pi / 2, 1.0)
+    disc = discretise(LineContact(R, E_REDUCED, ETA), settings, w, u)
+    z = contact_guess(disc, math.pi / 2, 1.0)
     q, gap = z[: disc.n], disc.film(z)
-    film = ehl_line.GUESS_FILM_FACTOR * ehl_line.moes_central_film_dimensionless(
+    film = GUESS_FILM_FACTOR * moes_central_film_dimensionless(
         math.pi / 2, 1.0, disc.eps
     )
     loaded = q > 0

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kneetribo.solvers.ehl_line import SolverSettings, TimeSettings
-from kneetribo.solvers.ehl_stepper import RunStatus, StepperCheckpoint, TransientStepper
+from kneetribo.solvers.ehl.checkpoint import StepperCheckpoint
+from kneetribo.solvers.ehl.contact import SolverSettings, TimeSettings
+from kneetribo.solvers.ehl.transient import RunStatus, TransientStepper
 
 
 def _stepper(gait_args, **time_settings):

@@ -16,13 +16,9 @@ import pytest
 from kneetribo.examples import gait_like_cycle
 from kneetribo.physics.film_thickness import rigid_squeeze_film_separation_m
 from kneetribo.physics.reynolds import negative_part
-from kneetribo.solvers.ehl_line import (
-    LineContact,
-    SolverSettings,
-    TimeSettings,
-    solve_steady,
-    solve_transient,
-)
+from kneetribo.solvers.ehl.contact import LineContact, SolverSettings, TimeSettings
+from kneetribo.solvers.ehl.steady import solve_steady
+from kneetribo.solvers.ehl.transient import solve_transient
 
 #: tight Newton tolerance for the invariant tests (the default, 1e-5, leaves per-step mass
 #: balance errors of up to ~1e-2 of the inlet flow: it trades them for speed)
@@ -198,7 +194,7 @@ def test_squeeze_film_load_and_mass_balance_at_every_step(knee):
     # change ~1e-3 make the balance error ~1e2-1e3 x the Newton tolerance. Tolerance 1e-5.
     # Load balance: measured 1.1e-15 (the load row is linear); tol 1e-12.
     # Penalty cavitation: this file's balance (_mass_balance_error) stores the film H; the JFO
-    # balance (theta H) is kneetribo.solvers.ehl_balance's, tested below and in test_ehl_jfo.py.
+    # balance (theta H) is kneetribo.solvers.ehl.balance's, tested below and in test_ehl_jfo.py.
     sol = _rigid_squeeze(
         knee,
         SolverSettings(grid="core", nodes=101, cavitation="penalty"),
@@ -223,11 +219,11 @@ def test_squeeze_film_load_and_mass_balance_at_every_step(knee):
 
 def test_jfo_squeeze_film_mass_balance_at_every_step(knee):
     # The same squeeze with the default (JFO) cavitation at the default tolerances: the
-    # balance of the film content theta H (kneetribo.solvers.ehl_balance.mass_balance) per
+    # balance of the film content theta H (kneetribo.solvers.ehl.balance.mass_balance) per
     # step. Near the ends, where P -> 0, the smoothed complementarity leaves 1 - theta ~
     # 5e-13/P, which the stored content includes. Measured max 3.7e-9; tolerance 1e-6 (the
     # issue's bound).
-    from kneetribo.solvers.ehl_balance import mass_balance
+    from kneetribo.solvers.ehl.balance import mass_balance
 
     sol = _rigid_squeeze(knee, SolverSettings(grid="core", nodes=101), TimeSettings(min_steps=50))
     assert sol.settings.cavitation == "jfo" and sol.completed
@@ -331,12 +327,8 @@ def test_step_limit_stops_the_run_and_keeps_the_accepted_steps():
     from kneetribo.errors import ConvergenceError
     from kneetribo.examples import gait_like_cycle
     from kneetribo.parameters import asperity_set
-    from kneetribo.solvers.ehl_line import (
-        LineContact,
-        SolverSettings,
-        TimeSettings,
-        solve_transient,
-    )
+    from kneetribo.solvers.ehl.contact import LineContact, SolverSettings, TimeSettings
+    from kneetribo.solvers.ehl.transient import solve_transient
 
     cycle = gait_like_cycle(samples=101)
     contact = LineContact(0.1102, 1.669e9, 0.1, 1.95e-6, asperity_set("calibrated-marian2023"))
@@ -357,9 +349,9 @@ def test_step_limit_stops_the_run_and_keeps_the_accepted_steps():
 
 
 def test_library_mass_balance_is_this_file_s_balance(gait_run):
-    # kneetribo.solvers.ehl_balance.mass_balance reports the same per-step balance as the
+    # kneetribo.solvers.ehl.balance.mass_balance reports the same per-step balance as the
     # helper above (written independently here)
-    from kneetribo.solvers.ehl_balance import mass_balance
+    from kneetribo.solvers.ehl.balance import mass_balance
 
     errors, source = _mass_balance_error(gait_run)
     report = mass_balance(gait_run)

@@ -9,7 +9,7 @@ import pytest
 
 from kneetribo.examples import gait_like_cycle
 from kneetribo.physics import wear as wear_law
-from kneetribo.solvers.ehl_line import SolverSettings, TimeSettings
+from kneetribo.solvers.ehl.contact import SolverSettings, TimeSettings
 from kneetribo.stages.tribo import TriboContactResult, TriboContactStage
 from kneetribo.stages.wear import CrossShearKinematics, WearStage
 

@@ -10,7 +10,7 @@ from kneetribo.errors import InputError
 from kneetribo.examples import gait_like_cycle
 from kneetribo.physics.greenwood_tripp import AsperityParameters
 from kneetribo.pipeline import CompartmentInputs, KneeTriboChain
-from kneetribo.solvers.ehl_line import SolverSettings, TimeSettings
+from kneetribo.solvers.ehl.contact import SolverSettings, TimeSettings
 from kneetribo.stages.implant import ImplantGeometry
 from kneetribo.stages.tribo import TriboContactStage
 from kneetribo.study.calibration import (

@@ -96,7 +96,7 @@ def _face_flow(solution, face: int) -> np.ndarray:
 
 
 def mass_balance(solution) -> MassBalance:
-    """The per-step balance of a :class:`~kneetribo.solvers.ehl_line.TransientSolution`."""
+    """The per-step balance of a :class:`~kneetribo.solvers.ehl.results.TransientSolution`."""
     prof, sc = solution.profiles, solution.scales
     n = prof.x_m.size
     if _nonuniform(solution):
@@ -122,6 +122,3 @@ def mass_balance(solution) -> MassBalance:
         share = np.abs(source) / scale
     error[0] = share[0] = np.nan
     return MassBalance(inflow, outflow, storage, source, error, share)
-
-
-__all__ = ["MassBalance", "film_rate", "mass_balance"]

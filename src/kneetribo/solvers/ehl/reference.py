@@ -1,6 +1,6 @@
 """Dense, slow, obviously correct reference solver of the discrete mixed-EHL line contact.
 
-A test oracle (and the baseline of ``benchmarks/ehl.py``) for :mod:`kneetribo.solvers.ehl_line`.
+A test oracle (and the baseline of ``benchmarks/ehl.py``) for :mod:`kneetribo.solvers.ehl`.
 It solves *the same discrete equations* as the fast solver, written independently of that
 module's internals and with no speed tricks:
 
@@ -54,11 +54,6 @@ from kneetribo.physics.reynolds import PENALTY_ROUNDING
 DEFAULT_PENALTY = 1e2
 
 
-# =========================================================================================
-# Closed forms
-# =========================================================================================
-
-
 def f52_closed_form(film_parameter: float) -> float:
     """``F_{5/2}(lambda) = Gamma(7/2)/sqrt(2 pi) exp(-lambda²/4) D_{-7/2}(lambda)``.
 
@@ -108,11 +103,6 @@ def influence_matrix(x: np.ndarray) -> np.ndarray:
             # substitute u = X_i - S: S = X_j + dX/2 gives u = X_i - X_j - dX/2
             k[i, j] = -_cell_log_integral(x[i] - x[j] - 0.5 * dx, x[i] - x[j] + 0.5 * dx) / math.pi
     return k
-
-
-# =========================================================================================
-# The discrete problem
-# =========================================================================================
 
 
 @dataclass(frozen=True)
@@ -318,11 +308,6 @@ class ReferenceProblem:
         }
 
 
-# =========================================================================================
-# Public functions
-# =========================================================================================
-
-
 @dataclass(frozen=True)
 class ReferenceSteady:
     """Steady reference solution (SI): pressures, film, separation and central film."""
@@ -374,7 +359,7 @@ def reference_steady(
     """Steady solution under load ``w`` [N/m] and entrainment ``u_m`` [m/s] (``u_m != 0``
     unless dry), on ``nodes`` nodes over ``domain`` in units of the Hertz half-width.
 
-    Scaled like :func:`kneetribo.solvers.ehl_line.solve_steady`: Hertz values of ``w`` and
+    Scaled like :func:`kneetribo.solvers.ehl.steady.solve_steady`: Hertz values of ``w`` and
     ``u_ref = |u_m|`` (1 m/s for a dry contact), so that ``U = sign(u_m)`` and ``W = pi/2``.
     """
     u_ref = abs(u_m) if u_m != 0 else 1.0
@@ -402,7 +387,7 @@ def reference_transient(
     """Constant-step BDF2 (BDF1 first step) over the span of ``time_s`` in ``steps`` steps.
 
     Inputs are interpolated linearly between the samples. Scaled like
-    :func:`kneetribo.solvers.ehl_line.solve_transient`: Hertz values at the sample of the
+    :func:`kneetribo.solvers.ehl.transient.solve_transient`: Hertz values at the sample of the
     largest load, ``u_ref = max(|u_m(t_ref)|, 0.1 max|u_m|)`` (``a/span`` without any
     entrainment). The initial state is the steady solution at the first time (entrainment
     raised to ``minimum_initial_entrainment_fraction * max|u_m|`` if smaller), or, with
@@ -466,13 +451,3 @@ def reference_transient(
         h0_m=np.array([o["h0_m"] for o in outs]),
         h_c_m=np.array([o["h_c_m"] for o in outs]),
     )
-
-
-__all__ = [
-    "ReferenceSteady",
-    "ReferenceTransient",
-    "f52_closed_form",
-    "influence_matrix",
-    "reference_steady",
-    "reference_transient",
-]

@@ -1,7 +1,8 @@
-"""Transient mixed-EHL stepper: one accepted BDF2 step at a time, stop statuses, checkpoints.
+"""The transient solver: :func:`solve_transient`, its stepper (one accepted BDF2 step at a time,
+stop statuses, checkpoints) and the BDF helpers.
 
 :class:`TransientStepper` owns the state of a transient run of
-:mod:`kneetribo.solvers.ehl_line` — the accepted history that the variable-step BDF2 rule
+:mod:`kneetribo.solvers.ehl` — the accepted history that the variable-step BDF2 rule
 and the predictor need, the step-size controller, the reused LU factorisation of the
 simplified Newton iteration and the counters — and advances it:
 
@@ -9,15 +10,16 @@ simplified Newton iteration and the counters — and advances it:
   fails or the local error is too large) until one step is accepted or the run cannot go on;
 * :meth:`TransientStepper.run` loops until the end of the inputs or a stop criterion
   (``stop_time``, ``stop_wall_time_s``, ``max_steps``, the ``max_attempts`` limit of
-  :class:`~kneetribo.solvers.ehl_line.TimeSettings`) and returns a :class:`RunStatus` —
+  :class:`~kneetribo.solvers.ehl.contact.TimeSettings`) and returns a :class:`RunStatus` —
   a stop is a status, never an exception;
-* :meth:`TransientStepper.checkpoint` returns the whole state (:class:`StepperCheckpoint`,
+* :meth:`TransientStepper.checkpoint` returns the whole state
+  (:class:`~kneetribo.solvers.ehl.checkpoint.StepperCheckpoint`,
   :meth:`StepperCheckpoint.save` writes it atomically as ``.npz``) and
   :meth:`TransientStepper.restart` continues from one: a run interrupted after any accepted
   step and restarted from its checkpoint gives bitwise the same steps as an uninterrupted
   run (the LU factors of the chord iteration are part of the state for that reason).
 
-:func:`kneetribo.solvers.ehl_line.solve_transient` is a thin wrapper over this class.
+:func:`kneetribo.solvers.ehl.transient.solve_transient` is a thin wrapper over this class.
 
 The initial state is the steady solution at the first time (with the entrainment floor of
 ``TimeSettings.minimum_initial_entrainment_fraction``), or an imposed separation with zero
@@ -31,70 +33,242 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import enum
-import json
 import math
-import os
-import tempfile
 import time as _time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from kneetribo.physics.greenwood_tripp import AsperityParameters
-from kneetribo.solvers import ehl_line as _ehl
+from kneetribo.errors import ConvergenceError
+from kneetribo.physics import hertz
+from kneetribo.solvers.ehl.checkpoint import StepperCheckpoint, contact_from_dict, contact_to_dict
+from kneetribo.solvers.ehl.contact import Conditions, LineContact, SolverSettings, TimeSettings
+from kneetribo.solvers.ehl.discretisation import (
+    CORRECTION_NORM_FLOOR,
+    LineContactDiscretisation,
+    discretise,
+)
+from kneetribo.solvers.ehl.grid import automatic_grid, hertz_edge_band
+from kneetribo.solvers.ehl.linalg import Factorisation, JfoJacobian, resolve_kernels
+from kneetribo.solvers.ehl.newton import newton_chord
+from kneetribo.solvers.ehl.results import (
+    LOADED_ZONE_FRACTION,
+    TransientSolution,
+    contact_profiles,
+    contact_summary,
+)
+from kneetribo.solvers.ehl.start import automatic_initial_separation, hertz_guess
+from kneetribo.solvers.ehl.steady import solve_steady_state
 
-#: BLAS threads while :meth:`TransientStepper.run` steps (limited at run time through
-#: threadpoolctl, restored after): the solver's LU and dense products are (N+1)² with N ~ 200,
-#: where a second OpenBLAS thread mostly waits. The gait example took 0.62 s with OpenBLAS's
-#: 2 threads on an idle 2-core machine but 1.7–2.1 s with the other core busy, 0.57–0.69 s
-#: limited to one (session 10). The CLI and the study's workers set OPENBLAS_NUM_THREADS=1
-#: before NumPy loads; this covers a run through the Python API. None: the threads as they are.
+#: JFO: weight of theta in the local error norm (docs/solver.md, "Tuning constants").
+JFO_CONTENT_ERROR_WEIGHT = 1.0
+
+#: BLAS threads while a run steps (None: as they are) (docs/solver.md, "Tuning constants").
 RUN_BLAS_THREADS: int | None = 1
-#: Initial step of an adaptive run, as a fraction of the largest step ``duration/min_steps``.
+
+#: First step as a fraction of duration/min_steps (docs/solver.md, "Tuning constants").
 INITIAL_STEP_FRACTION = 0.1
-#: Factor on the step after a failed Newton iteration (then retried).
+
+#: Step factor after a failed Newton iteration (docs/solver.md, "Tuning constants").
 FAILED_STEP_FACTOR = 0.25
-#: Milne's device for BDF2 with a quadratic predictor: LTE ≈ 2/11 (corrector - predictor).
+
+#: Milne's device for BDF2: LTE ~ 2/11 (corrector - predictor) (docs/solver.md, "Tuning constants").
 MILNE_FACTOR = 2.0 / 11.0
-#: Safety factor of the step-size controller ``dt_new = SAFETY (tol/err)^(1/3) dt``.
+
+#: Safety factor of the step-size controller (docs/solver.md, "Tuning constants").
 STEP_SAFETY = 0.9
-#: JFO: the extrapolated film content ``theta`` (the predictor, and so the reference of
-#: Milne's error estimate) is clipped to its physical range [0, 1]. Extrapolating a moving
-#: cavitation front quadratically puts ``theta`` outside it — above 1 where the node is
-#: full film, so that the Fischer–Burmeister row starts on the wrong side of its corner:
-#: the chord iteration then took ``theta`` corrections of 10-400 and failed 572 times on
-#: the gait example (each failure a quarter step); with the clip 49. The overshoot is no
-#: error of the solution, so the error estimate compares with the clipped predictor, the
-#: one Newton starts from (gait: 1275 -> 335 steps; docs/solver.md).
+
+#: JFO: extrapolated theta clipped to this range (docs/solver.md, "Tuning constants").
 JFO_PREDICTOR_CONTENT_RANGE = (0.0, 1.0)
-#: Bounds of the step change: after a rejected error test, and after an accepted step.
+
+#: Smallest step change after a rejected error test (docs/solver.md, "Tuning constants").
 STEP_SHRINK_LIMIT = 0.2
+
+#: Smallest step change after an accepted step (docs/solver.md, "Tuning constants").
 STEP_GROWTH_MIN = 0.5
+
+#: Largest step change after an accepted step (docs/solver.md, "Tuning constants").
 STEP_GROWTH_MAX = 2.0
-#: A step within this fraction of the span from the end is stretched to land on it.
+
+#: A step this close to the end is stretched onto it (docs/solver.md, "Tuning constants").
 END_SNAP_FRACTION = 1e-9
-#: The run is at its end when less than this fraction of the span remains.
+
+#: The run is at its end below this fraction left (docs/solver.md, "Tuning constants").
 END_TOLERANCE_FRACTION = 1e-12
-#: Fallback time scale ``a/u_ref``: ``u_ref`` is at least this fraction of ``max |u_m|``
-#: (the reference time often falls near a reversal of the entrainment).
+
+#: U_ref at least this fraction of max |u_m| (docs/solver.md, "Tuning constants").
 MINIMUM_REFERENCE_VELOCITY_FRACTION = 0.1
-#: Automatic initial separation without entrainment: this fraction of the Hertz film scale
-#: ``a_H²/R`` of the first load (about 1.2 um for the knee's 2.2 kN peak on 28 mm, 0.16 um at
-#: 150 N), but at least :data:`AUTOMATIC_SEPARATION_SIGMA_MULTIPLE` roughness RMS.
-AUTOMATIC_SEPARATION_HERTZ_FRACTION = 1e-2
-AUTOMATIC_SEPARATION_SIGMA_MULTIPLE = 3.0
-#: The automatic separation uses at least this fraction of the largest load of the run (a
-#: first sample of ~0 N would otherwise give a film of ~0 or, by Moes, of ~infinity).
+
+#: Automatic h0: load at least this of the peak (docs/solver.md, "Tuning constants").
 AUTOMATIC_SEPARATION_LOAD_FLOOR_FRACTION = 1e-2
-#: Start from a separation with JFO cavitation on a rough contact: the asperities already
-#: touching carry ``Q = P_a(H(Q))`` (zero fluid pressure, which the complementarity rows
-#: need: ``Q = 0`` would leave ``P = -P_a < 0``, and Newton then failed at every step size
-#: on the first step). Newton iterations of that fixed point, and its relative tolerance.
+
+#: Start from h0: asperity fixed-point iterations (docs/solver.md, "Tuning constants").
 SEPARATION_ASPERITY_ITERATIONS = 20
+
+#: Start from h0: its relative tolerance (docs/solver.md, "Tuning constants").
 SEPARATION_ASPERITY_TOLERANCE = 1e-12
+
+
+def bdf_coefficients(dt: float, dt_previous: float | None) -> tuple[float, float, float]:
+    """``dH/dT ≈ a0 H_{n+1} + a1 H_n + a2 H_{n-1}`` (variable-step BDF2; BDF1 without history)."""
+    if dt_previous is None:
+        return 1.0 / dt, -1.0 / dt, 0.0
+    w = dt / dt_previous
+    return (1 + 2 * w) / ((1 + w) * dt), -(1 + w) / dt, w * w / ((1 + w) * dt)
+
+
+def local_error_norm(
+    disc: LineContactDiscretisation,
+    corrected: np.ndarray,
+    predicted: np.ndarray,
+    corrected_fields: dict | None = None,
+) -> float:
+    """Relative RMS difference of pressure and film (loaded zone) between two states.
+
+    RMS rather than maximum norms: the cavitation boundary moves node by node, so the
+    pressure at single nodes next to it is not smooth in time, and a max-norm error estimate
+    there would force needlessly small steps without making the fields more accurate.
+    ``corrected_fields``: the residual's fields at ``corrected`` if at hand (their film and
+    asperity pressure are the ones computed here otherwise, to the bit).
+    """
+    q = corrected[: disc.n]
+    loaded = q > LOADED_ZONE_FRACTION * np.max(q)
+    if corrected_fields is None:
+        film_c = disc.film(corrected)
+        asperity_c = disc.asperity(film_c)[0]
+    else:
+        film_c, asperity_c = corrected_fields["h"], corrected_fields["pa"]
+    film_p = disc.film(predicted)
+    h_c, h_p = film_c[loaded], film_p[loaded]
+    q_norm = np.linalg.norm(q)
+    q_err = np.linalg.norm(q - predicted[: disc.n]) / q_norm
+    h_err = np.linalg.norm(h_c - h_p) / np.linalg.norm(h_c)
+    # the fluid/asperity split of a smooth total pressure can oscillate on its own where the
+    # asperities carry most of the load, so the fluid pressure is checked separately
+    p_c = q - asperity_c
+    p_p = predicted[: disc.n] - disc.asperity(film_p)[0]
+    p_err = np.linalg.norm(p_c - p_p) / q_norm
+    if disc.jfo and JFO_CONTENT_ERROR_WEIGHT > 0:  # theta (O(1)), RMS: the fronts move in it
+        n = disc.n
+        theta_err = (
+            JFO_CONTENT_ERROR_WEIGHT
+            * np.linalg.norm(corrected[n : 2 * n] - predicted[n : 2 * n])
+            / math.sqrt(n)
+        )
+        return float(max(q_err, h_err, p_err, theta_err))
+    return float(max(q_err, h_err, p_err))
+
+
+def extrapolate(times: list[float], states: list[np.ndarray], t: float) -> np.ndarray:
+    """Lagrange extrapolation of the last (up to three) states to time ``t``."""
+    ts, zs = times[-3:], states[-3:]
+    out = np.zeros_like(zs[-1])
+    for i, (ti, zi) in enumerate(zip(ts, zs, strict=True)):
+        weight = 1.0
+        for j, tj in enumerate(ts):
+            if j != i:
+                weight *= (t - tj) / (ti - tj)
+        out += weight * zi
+    return out
+
+
+#: A stalled run is rerun on 2N-1 nodes up to this (docs/solver.md, "Tuning constants").
+STALL_REFINEMENT_MAX_NODES = 801
+
+
+def solve_transient(
+    contact: LineContact,
+    time_s,
+    load_per_length_N_per_m,
+    entrainment_velocity_m_per_s,
+    sliding_velocity_m_per_s=None,
+    settings: SolverSettings | None = None,
+    time_settings: TimeSettings | None = None,
+    initial_separation_m: float | None = None,
+    progress: Callable[[float], None] | None = None,
+    refine_on_stall: bool = True,
+) -> TransientSolution:
+    """Transient mixed-EHL line contact under time-varying load and entrainment.
+
+    A thin wrapper over :class:`kneetribo.solvers.ehl.transient.TransientStepper` (run to the
+    end; stop statuses, wall-time limits and checkpoint/restart are there).
+
+    The inputs are sampled at ``time_s`` and interpolated linearly between samples. The
+    entrainment may change sign and pass through zero (pure squeeze); the load must stay
+    positive.
+
+    Parameters
+    ----------
+    contact : LineContact
+    time_s : array_like
+        Strictly increasing sample times [s].
+    load_per_length_N_per_m : array_like
+        ``w(t) = F(t)/l`` [N/m], > 0.
+    entrainment_velocity_m_per_s : array_like
+        ``u_m(t)`` [m/s].
+    sliding_velocity_m_per_s : array_like, optional
+        ``du(t) = u_fem - u_tib`` [m/s], only carried to the results (friction energy).
+    settings, time_settings : optional
+    initial_separation_m : float, optional
+        Start from the rigid-body separation ``h0`` with zero pressure history instead of the
+        steady solution at the first time (used for squeeze-film problems). Without it, where
+        no initial steady state exists (no entrainment at all, or the steady solve fails),
+        the run starts from :func:`kneetribo.solvers.ehl.start.automatic_initial_separation`
+        (said in the result's ``start_note``).
+    progress : callable, optional
+        Called with the fraction of the time span done after each accepted step (from 0
+        again when a stalled run is repeated on a finer grid).
+    refine_on_stall : bool
+        Where the run stalls (Newton fails at the smallest step), run it again from the start
+        on ``2N - 1`` nodes, up to :data:`STALL_REFINEMENT_MAX_NODES`; the result's
+        ``start_note`` says so and its ``settings.nodes`` is the grid used. False: return
+        (raise) at the first stall.
+
+    Returns
+    -------
+    TransientSolution
+        Every accepted step. If the run cannot continue (Newton fails even at the smallest
+        step) it raises :class:`ConvergenceError` whose ``partial`` attribute is the
+        ``TransientSolution`` of the steps already computed (``completed=False``).
+    """
+
+    settings = settings or SolverSettings()
+    refinements = []
+    while True:
+        stepper = TransientStepper(
+            contact,
+            time_s,
+            load_per_length_N_per_m,
+            entrainment_velocity_m_per_s,
+            sliding_velocity_m_per_s,
+            settings=settings,
+            time_settings=time_settings,
+            initial_separation_m=initial_separation_m,
+            progress=progress,
+        )
+        stepper.run()
+        solution = stepper.solution()
+        if (
+            solution.status != "stalled"
+            or not refine_on_stall
+            or settings.nodes >= STALL_REFINEMENT_MAX_NODES
+        ):
+            break
+        finer = min(2 * settings.nodes - 1, STALL_REFINEMENT_MAX_NODES)
+        refinements.append(
+            f"stalled at t = {float(solution.time_s[-1]):.6g} s on {settings.nodes} nodes, "
+            f"run again from the start on {finer}"
+        )
+        settings = replace(settings, nodes=finer)
+    if refinements:
+        note = "; ".join([n for n in (solution.start_note, *refinements) if n])
+        solution = dataclasses.replace(solution, start_note=note)
+    if not solution.completed:
+        raise ConvergenceError(solution.message, partial=solution)
+    return solution
 
 
 class RunStatus(enum.StrEnum):
@@ -139,64 +313,6 @@ class TransientInputs:
         return cls(t, w, u, du)
 
 
-def automatic_initial_separation(
-    contact: _ehl.LineContact, load_per_length_N_per_m: float, entrainment_m_per_s: float
-) -> float:
-    """Rigid-body separation ``h0`` [m] to start a run from where no steady state is found.
-
-    The film is Moes' central film at the load and entrainment given (the steady film it
-    would have); with no entrainment it is :data:`AUTOMATIC_SEPARATION_HERTZ_FRACTION` of the
-    Hertz film scale ``a²/R``; never below :data:`AUTOMATIC_SEPARATION_SIGMA_MULTIPLE`
-    ``sigma``. The run starts at zero pressure with the undeformed gap ``h0 + x²/2R``: the
-    first steps are then a squeeze film that builds the pressure up, whatever ``h0``.
-    """
-    from kneetribo.physics import film_thickness, hertz
-
-    h = hertz.hertz_line_contact(
-        load_per_length_N_per_m, contact.radius_m, contact.reduced_modulus_Pa
-    )
-    film = AUTOMATIC_SEPARATION_HERTZ_FRACTION * h.film_scale_m
-    if entrainment_m_per_s != 0:
-        film = film_thickness.moes_central_film_thickness_m(
-            load_per_length_N_per_m,
-            abs(entrainment_m_per_s),
-            contact.viscosity_Pa_s,
-            contact.radius_m,
-            contact.reduced_modulus_Pa,
-        )
-    return float(max(film, AUTOMATIC_SEPARATION_SIGMA_MULTIPLE * contact.roughness_rms_m))
-
-
-#: ``grid="auto"`` (the settings' default): a run whose smallest load's Hertz half-width is at
-#: least this fraction of its largest load's (the edges travel by at most 25 % of the
-#: half-width: loads within a factor 0.5625) is solved on the graded grid clustered at the
-#: band of its Hertz edges, any other on the core grid. Measured on the smooth knee pair at
-#: M = 100 (201 nodes against the core grid at 801, max error of the central / minimum film
-#: over the run): edge travel 0.01 / 0.11 / 0.23 / 0.37: graded 0.2 / 1.2 / 3.5 / 5.3 %
-#: (minimum film 0.7 / 1.5 / 3.9 / 8.0 %), core 10.4–10.5 % at every travel (7.1–7.3 %);
-#: rough (sigma = 1.95 um) all within 0.5 %; on the gait example (edges from ~0.26 to 1)
-#: the graded band stalls on the smooth cycle at 201 nodes, the core grid does not
-#: (docs/solver.md, "Automatic grid").
-AUTO_GRID_MIN_EDGE_RATIO = 0.75
-
-
-def hertz_edge_band(load_per_length_N_per_m, reference_load_N_per_m: float) -> tuple[float, float]:
-    """The range of a run's Hertz half-widths in those of the reference load:
-    ``sqrt(w_min / w_ref)``, ``sqrt(w_max / w_ref)`` (the graded grid's edge band)."""
-    w = np.asarray(load_per_length_N_per_m, dtype=float)
-    return (
-        math.sqrt(max(float(np.min(w)), 0.0) / reference_load_N_per_m),
-        math.sqrt(float(np.max(w)) / reference_load_N_per_m),
-    )
-
-
-def automatic_grid(load_per_length_N_per_m) -> str:
-    """``"graded"`` when the run's Hertz edges stay within :data:`AUTO_GRID_MIN_EDGE_RATIO`
-    of the largest half-width, else ``"core"``."""
-    inner, outer = hertz_edge_band(load_per_length_N_per_m, 1.0)  # their ratio is what counts
-    return "graded" if outer > 0.0 and inner >= AUTO_GRID_MIN_EDGE_RATIO * outer else "core"
-
-
 @dataclass
 class _History:
     """The mutable state of a run: accepted steps, step-size controller, counters."""
@@ -219,7 +335,7 @@ class _History:
 class TransientStepper:
     """Transient mixed-EHL run, advanced one accepted step at a time (see the module doc).
 
-    Parameters are those of :func:`kneetribo.solvers.ehl_line.solve_transient`.
+    Parameters are those of :func:`kneetribo.solvers.ehl.transient.solve_transient`.
     ``initial_separation_m`` imposes the start (zero pressure, rigid separation ``h0``);
     without it the start is the steady state at the first time, or the automatic separation
     (:func:`automatic_initial_separation`) where that does not exist or does not converge.
@@ -227,13 +343,13 @@ class TransientStepper:
 
     def __init__(
         self,
-        contact: _ehl.LineContact,
+        contact: LineContact,
         time_s,
         load_per_length_N_per_m,
         entrainment_velocity_m_per_s,
         sliding_velocity_m_per_s=None,
-        settings: _ehl.SolverSettings | None = None,
-        time_settings: _ehl.TimeSettings | None = None,
+        settings: SolverSettings | None = None,
+        time_settings: TimeSettings | None = None,
         initial_separation_m: float | None = None,
         progress: Callable[[float], None] | None = None,
         *,
@@ -241,8 +357,8 @@ class TransientStepper:
         _factors: tuple | np.ndarray | None = None,
     ):
         self.contact = contact
-        self.settings = settings or _ehl.SolverSettings()
-        self.time_settings = time_settings or _ehl.TimeSettings()
+        self.settings = settings or SolverSettings()
+        self.time_settings = time_settings or TimeSettings()
         self.inputs = TransientInputs.from_arrays(
             time_s, load_per_length_N_per_m, entrainment_velocity_m_per_s, sliding_velocity_m_per_s
         )
@@ -257,7 +373,7 @@ class TransientStepper:
             )
         if self.settings.kernels == "auto":  # resolved once, as the grid
             self.settings = dataclasses.replace(
-                self.settings, kernels=_ehl.resolve_kernels(self.settings.kernels)
+                self.settings, kernels=resolve_kernels(self.settings.kernels)
             )
         self.progress = progress
         self.disc = self._discretisation()
@@ -267,15 +383,15 @@ class TransientStepper:
         self.span = self.t_end - self.t0
         self.dt_max = self.span / self.time_settings.min_steps
         self.dt_min = self.dt_max * self.time_settings.min_step_fraction
-        self.factors = _ehl._Factorisation(self.disc.kernels)
+        self.factors = Factorisation(self.disc.kernels)
         if isinstance(_factors, np.ndarray):  # JFO: the Jacobian of the Schur factors
-            self.factors.factorise_jfo(_ehl._JfoJacobian.from_full(_factors, self.disc.kernel))
+            self.factors.factorise_jfo(JfoJacobian.from_full(_factors, self.disc.kernel))
         elif _factors is not None:
             self.factors.lu, self.factors.row_scale = _factors
         self.history = _history if _history is not None else self._initial_history()
 
     # -- set-up -----------------------------------------------------------------------------
-    def _discretisation(self) -> _ehl.LineContactDiscretisation:
+    def _discretisation(self) -> LineContactDiscretisation:
         """Grid and Hertz scales of the run: the largest load (or ``reference_time_s``)."""
         inp, ts = self.inputs, self.time_settings
         t_in, w_in, u_in = inp.time_s, inp.load_per_length_N_per_m, inp.entrainment_velocity_m_per_s
@@ -287,11 +403,11 @@ class TransientStepper:
         u_max = float(np.max(np.abs(u_in)))
         u_ref = max(abs(float(u_in[i_ref])), MINIMUM_REFERENCE_VELOCITY_FRACTION * u_max)
         if u_ref == 0.0:  # no entrainment at all: time scale from the span
-            h_ref = _ehl.hertz.hertz_line_contact(
+            h_ref = hertz.hertz_line_contact(
                 w_in[i_ref], self.contact.radius_m, self.contact.reduced_modulus_Pa
             )
             u_ref = h_ref.half_width_m / (t_in[-1] - t_in[0])
-        return _ehl._discretise(
+        return discretise(
             self.contact,
             self.settings,
             float(w_in[i_ref]),
@@ -326,7 +442,7 @@ class TransientStepper:
                 change = np.linalg.solve(np.eye(disc.n) - dpa[:, None] * disc.kernel, pa - q)
                 q += change
                 if np.max(np.abs(change)) <= SEPARATION_ASPERITY_TOLERANCE * max(
-                    float(np.max(np.abs(q))), _ehl.CORRECTION_NORM_FLOOR
+                    float(np.max(np.abs(q))), CORRECTION_NORM_FLOOR
                 ):
                     break
         return disc.state(q, h0)
@@ -356,8 +472,8 @@ class TransientStepper:
         u_start = u0 if abs(u0) >= floor else math.copysign(floor, u0 if u0 else 1.0)
         reason = "no entrainment in the inputs"
         if u_start != 0.0 or not self.contact.lubricated:
-            cond0 = _ehl._Conditions(entrainment=u_start, load=load0)
-            z, rep0 = _ehl._solve_steady_state(disc, disc.hertz_guess(load0, abs(u_start)), cond0)
+            cond0 = Conditions(entrainment=u_start, load=load0)
+            z, rep0 = solve_steady_state(disc, hertz_guess(disc, load0, abs(u_start)), cond0)
             if rep0.converged:
                 return z, False, ""
             reason = f"the initial steady state did not converge ({rep0.message})"
@@ -428,7 +544,7 @@ class TransientStepper:
         history_times, history_states = self._predictor_history()
         # the quadratic extrapolation is both the predictor and the error estimate's reference
         extrapolated = (
-            _ehl._extrapolate(history_times, history_states, t_new)
+            extrapolate(history_times, history_states, t_new)
             if len(history_states) >= 2
             else None
         )
@@ -438,7 +554,7 @@ class TransientStepper:
         z_pred = extrapolated if extrapolated is not None else hist.states[-1]
         if not np.min(disc.film(z_pred)) > 0:
             z_pred = hist.states[-1]
-        z_new, rep = _ehl._newton_chord(
+        z_new, rep = newton_chord(
             disc, z_pred, cond, self.factors, ts.max_chord_iterations, ts.newton_tolerance
         )
         if not rep.converged:
@@ -446,7 +562,7 @@ class TransientStepper:
             return False
         error_ratio = 0.0
         if ts.adaptive and len(history_states) >= 3:
-            error = _ehl._local_error_norm(disc, z_new, extrapolated, rep.state_fields)
+            error = local_error_norm(disc, z_new, extrapolated, rep.state_fields)
             error_ratio = MILNE_FACTOR * error / ts.relative_tolerance
             if error_ratio > 1.0 and dt > self.dt_min:
                 hist.rejected += 1
@@ -456,15 +572,15 @@ class TransientStepper:
         self._accept(t_new, z_new, rep, error_ratio)
         return True
 
-    def _step_conditions(self, t_new: float, dt: float) -> _ehl._Conditions:
+    def _step_conditions(self, t_new: float, dt: float) -> Conditions:
         """Operating conditions and BDF2 history of the step to ``t_new``."""
         hist, sc = self.history, self.disc.scales
         step = dt / sc.time_s
         step_previous = None if hist.dt_previous is None else hist.dt_previous / sc.time_s
-        a0, a1, a2 = _ehl._bdf_coefficients(step, step_previous)
+        a0, a1, a2 = bdf_coefficients(step, step_previous)
         history = a1 * hist.films[-1] + (a2 * hist.films[-2] if a2 else 0.0)
         u_new, load_new = self.conditions_at(t_new)
-        return _ehl._Conditions(u_new, load_new, a0, history)
+        return Conditions(u_new, load_new, a0, history)
 
     def _newton_failed(self, z_new, cond, rep, t_new: float) -> None:
         hist = self.history
@@ -554,17 +670,17 @@ class TransientStepper:
             hist.wall_time_s += _time.perf_counter() - start
 
     # -- results ----------------------------------------------------------------------------
-    def solution(self) -> _ehl.TransientSolution:
-        """The accepted steps so far as a :class:`~kneetribo.solvers.ehl_line.TransientSolution`."""
+    def solution(self) -> TransientSolution:
+        """The accepted steps so far as a :class:`TransientSolution`."""
         hist, inp = self.history, self.inputs
         t_arr = np.asarray(hist.times)
         w_arr = np.interp(t_arr, inp.time_s, inp.load_per_length_N_per_m)
         u_arr = np.interp(t_arr, inp.time_s, inp.entrainment_velocity_m_per_s)
         du_arr = np.interp(t_arr, inp.time_s, inp.sliding_velocity_m_per_s)
         states = np.vstack(hist.states)
-        prof = _ehl._profiles(self.disc, states)
+        prof = contact_profiles(self.disc, states)
         content = states[:, self.disc.n : 2 * self.disc.n] if self.disc.jfo else None
-        return _ehl.TransientSolution(
+        return TransientSolution(
             contact=self.contact,
             settings=self.settings,
             time_settings=self.time_settings,
@@ -574,7 +690,7 @@ class TransientStepper:
             entrainment_velocity_m_per_s=u_arr,
             sliding_velocity_m_per_s=du_arr,
             profiles=prof,
-            summary=_ehl._summary(self.disc, prof, w_arr, u_arr, content),
+            summary=contact_summary(self.disc, prof, w_arr, u_arr, content),
             newton_iterations=np.asarray(hist.iterations),
             factorisations=np.asarray(hist.factorisations),
             rejected_steps=hist.rejected,
@@ -590,7 +706,7 @@ class TransientStepper:
         """The full state (a copy): restart from it with :meth:`restart`."""
         hist = self.history
         config = {
-            "contact": _contact_to_dict(self.contact),
+            "contact": contact_to_dict(self.contact),
             "settings": dataclasses.asdict(self.settings),
             "time_settings": dataclasses.asdict(self.time_settings),
             "initial_separation_m": self.initial_separation_m,
@@ -654,13 +770,13 @@ class TransientStepper:
         elif "lu" in a:
             factors = ((a["lu"].copy(), a["pivots"].copy()), a["row_scale"].copy())
         stepper = cls(
-            _contact_from_dict(c["contact"]),
+            contact_from_dict(c["contact"]),
             a["input_time_s"],
             a["input_load_per_length_N_per_m"],
             a["input_entrainment_velocity_m_per_s"],
             a["input_sliding_velocity_m_per_s"],
-            settings=_ehl.SolverSettings(**c["settings"]),
-            time_settings=_ehl.TimeSettings(**c["time_settings"]),
+            settings=SolverSettings(**c["settings"]),
+            time_settings=TimeSettings(**c["time_settings"]),
             initial_separation_m=c["initial_separation_m"],
             progress=progress,
             _history=history,
@@ -668,60 +784,3 @@ class TransientStepper:
         )
         history.films = [stepper.disc.mass_film(z) for z in states]
         return stepper
-
-
-def _contact_to_dict(contact: _ehl.LineContact) -> dict:
-    out = dataclasses.asdict(contact)
-    out["asperity"] = None if contact.asperity is None else dataclasses.asdict(contact.asperity)
-    return out
-
-
-def _contact_from_dict(values: dict) -> _ehl.LineContact:
-    values = dict(values)
-    if values.get("asperity") is not None:
-        values["asperity"] = AsperityParameters(**values["asperity"])
-    return _ehl.LineContact(**values)
-
-
-@dataclass(frozen=True)
-class StepperCheckpoint:
-    """The full state of a :class:`TransientStepper`.
-
-    ``config`` holds the contact, the settings, the step-size controller and the counters
-    (JSON-able; floats round-trip exactly through ``repr``), ``arrays`` the inputs, the
-    accepted times and states and the LU factors of the chord iteration (with JFO's Schur
-    complement the Jacobian they were made from, factored again on restart).
-    """
-
-    config: dict
-    arrays: dict
-
-    def save(self, path) -> Path:
-        """Write an ``.npz`` atomically (a temporary file in the same folder, then rename)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as handle:
-                np.savez(handle, _config=np.array(json.dumps(self.config)), **self.arrays)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
-
-    @classmethod
-    def load(cls, path) -> StepperCheckpoint:
-        with np.load(Path(path), allow_pickle=False) as data:
-            config = json.loads(str(data["_config"]))
-            arrays = {k: data[k].copy() for k in data.files if k != "_config"}
-        return cls(config, arrays)
-
-
-__all__ = [
-    "RunStatus",
-    "StepperCheckpoint",
-    "TransientInputs",
-    "TransientStepper",
-    "automatic_initial_separation",
-]
