@@ -482,20 +482,14 @@ class KneeTriboChain:
         """Stage 3: one compartment's transient mixed-EHL run over the cycle.
 
         A run the solver cannot finish is returned with the steps it accepted
-        (``solution.completed = False`` and ``solution.message``), never lost.
+        (``solution.completed = False``, ``solution.status`` and ``solution.message``), never
+        lost.
         """
-        from kneetribo.errors import ConvergenceError
-
         stage = self.compartment_stage(compartment)
         cycle = inputs.compartment(compartment)
         cycle = replace(cycle, load_N=np.maximum(cycle.load_N, self.minimum_load_N))
         length = self.implant.contact_length_m(compartment)
-        try:
-            return stage.run(cycle, length, progress=progress)
-        except ConvergenceError as exc:
-            if exc.partial is None:
-                raise
-            return TriboContactResult.from_solution(stage, exc.partial, length)
+        return stage.run(cycle, length, progress=progress)
 
     # ---------------------------------------------------------------- stage 4
 

@@ -367,7 +367,6 @@ def transient(
     from kneetribo.io.contact_inputs import read_compartment_cycle
     from kneetribo.io.results import tribo_result_dataset, write_netcdf_atomic
     from kneetribo.plotting.ehl import plot_transient
-    from kneetribo.stages.tribo import TriboContactResult
 
     given = pop_chain_values(kwargs, _TRANSIENT_FLAGS)
     study_file, compartment = kwargs.pop("study_file"), kwargs.pop("compartment")
@@ -414,21 +413,15 @@ def transient(
         )
 
     bar = _progress_bar(progress)
-    failure = None
     try:
         result = stage.run(cycle, contact_length, progress=bar.update_to)
-    except ConvergenceError as exc:
-        failure = exc
-        partial = exc.partial
-        if partial is None or len(getattr(partial, "time_s", ())) < 2:
-            # nothing computed beyond the start: a one-line message, no file
-            bar.close()
-            click.echo(f"kneetribo: {exc} (no time step computed, nothing written)", err=True)
-            sys.exit(1)
-        result = TriboContactResult.from_solution(stage, partial, contact_length)
     finally:
         bar.close()
     sol = result.solution
+    if not sol.completed and len(sol.time_s) < 2:
+        # nothing computed beyond the start: a one-line message, no file
+        click.echo(f"kneetribo: {sol.message} (no time step computed, nothing written)", err=True)
+        sys.exit(1)
     dataset = tribo_result_dataset(result)
     dataset.attrs["input"] = "example:gait" if example else str(input_csv)
     dataset.attrs["study"] = study.where
@@ -472,8 +465,8 @@ def transient(
     if sol.start_note:
         click.echo(f"note: {sol.start_note}")
     click.echo(f"wrote {nc_path} and {png_path}")
-    if failure is not None:
-        click.echo(f"kneetribo: {failure} (the steps computed so far are saved)", err=True)
+    if not sol.completed:  # a stopped run: its steps are written, the status says why
+        click.echo(f"kneetribo: {sol.message} (the steps computed so far are saved)", err=True)
         sys.exit(1)
 
 

@@ -167,7 +167,8 @@ class TriboContactStage:
         contact_length_m: float,
         progress: Callable[[float], None] | None = None,
     ) -> TriboContactResult:
-        """Run one compartment's cycle; see :func:`solve_transient` for failures."""
+        """Run one compartment's cycle (a run that stops early is returned with its status:
+        ``solution.status``, ``solution.completed``, ``solution.message``)."""
         if not contact_length_m > 0:
             raise ValueError(f"contact length must be > 0, got {contact_length_m} m")
         if self.initial_separation_m is not None and not self.initial_separation_m > 0:

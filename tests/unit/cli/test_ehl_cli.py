@@ -222,13 +222,20 @@ def test_squeeze_without_steady_state_runs_from_the_automatic_separation(tmp_pat
 
 
 def test_failure_with_nothing_computed_is_one_line_exit_1(tmp_path, monkeypatch):
-    # A 1e30 N load is refused at the input now (exit 2); a solver that fails before its
-    # first step stands for any operating point it cannot start from.
-    from kneetribo.errors import ConvergenceError
+    # A 1e30 N load is refused at the input now (exit 2); a run that stops before its
+    # first step stands for any operating point the solver cannot start from.
+    from types import SimpleNamespace
+
     from kneetribo.stages.tribo import TriboContactStage
 
     def fail_at_start(self, *args, **kwargs):
-        raise ConvergenceError("no initial state at t = 0 s (residual 1e3)", partial=None)
+        stopped = SimpleNamespace(
+            completed=False,
+            status="stalled",
+            time_s=np.zeros(1),
+            message="no initial state at t = 0 s (residual 1e3)",
+        )
+        return SimpleNamespace(solution=stopped)
 
     monkeypatch.setattr(TriboContactStage, "run", fail_at_start)
     csv = tmp_path / "sq.csv"

@@ -96,15 +96,12 @@ def test_a_stalled_run_is_repeated_on_a_finer_grid(smooth_contact):
     # smooth knee contact at 300 kN/m through two reversals of u_m = 0.05 cos(2 pi t): on the
     # 201-node core grid the thin film collapses at one node after the first reversal
     # (measured: stall at t = 0.1936 s); on 401 nodes it completes (measured 271 steps).
-    from kneetribo.errors import ConvergenceError
-
     t = np.linspace(0.0, 1.0, 201)
     w, u = np.full_like(t, 300e3), 0.05 * np.cos(2.0 * np.pi * t)
     core = SolverSettings(grid="core")
-    with pytest.raises(ConvergenceError) as stalled:
-        solve_transient(smooth_contact, t, w, u, settings=core, refine_on_stall=False)
-    assert stalled.value.partial.status == "stalled"
-    assert stalled.value.partial.settings.nodes == 201
+    stalled = solve_transient(smooth_contact, t, w, u, settings=core, refine_on_stall=False)
+    assert stalled.status == "stalled" and not stalled.completed
+    assert stalled.settings.nodes == 201
     sol = solve_transient(smooth_contact, t, w, u, settings=core)
     assert sol.completed and sol.settings.nodes == 401
     assert "stalled at t = " in sol.start_note and "on 401" in sol.start_note

@@ -21,7 +21,6 @@ import math
 import numpy as np
 import pytest
 
-from kneetribo.errors import ConvergenceError
 from kneetribo.physics.film_thickness import rigid_squeeze_film_separation_m
 from kneetribo.solvers.ehl.contact import LineContact, SolverSettings
 from kneetribo.solvers.ehl.transient import solve_transient
@@ -92,16 +91,15 @@ def test_pure_squeeze_without_a_separation_starts_automatically(first_load):
     assert np.all(np.isfinite(sol.summary.central_film_thickness_m))
 
 
-def test_an_impossible_first_row_is_a_convergence_error_with_the_start_kept():
+def test_an_impossible_first_row_is_a_stalled_status_with_the_start_kept():
     # 1e30 N first: the grid (Hertz half-width of the largest load, 2e4 km) cannot resolve
-    # the 1000 N that follow; a ConvergenceError with the start as the partial, not a crash
-    with pytest.raises(ConvergenceError, match="transient EHL solve stopped") as err:
-        solve_transient(
-            LineContact(R, E_STIFF, ETA),
-            [0.0, 0.5, 1.0],
-            [1e30, W, W],
-            [0.0, 0.0, 0.0],
-            settings=SolverSettings(nodes=51),
-        )
-    partial = err.value.partial
-    assert partial is not None and partial.status == "stalled" and len(partial.time_s) == 1
+    # the 1000 N that follow; a stalled run with the start kept, not a crash
+    partial = solve_transient(
+        LineContact(R, E_STIFF, ETA),
+        [0.0, 0.5, 1.0],
+        [1e30, W, W],
+        [0.0, 0.0, 0.0],
+        settings=SolverSettings(nodes=51),
+    )
+    assert partial.status == "stalled" and not partial.completed and len(partial.time_s) == 1
+    assert "transient EHL solve stopped" in partial.message

@@ -324,7 +324,6 @@ def test_velocity_reversal_mirrors_a_transient(rough_contact, knee):
 
 
 def test_step_limit_stops_the_run_and_keeps_the_accepted_steps():
-    from kneetribo.errors import ConvergenceError
     from kneetribo.examples import gait_like_cycle
     from kneetribo.parameters import asperity_set
     from kneetribo.solvers.ehl.contact import LineContact, SolverSettings, TimeSettings
@@ -332,18 +331,17 @@ def test_step_limit_stops_the_run_and_keeps_the_accepted_steps():
 
     cycle = gait_like_cycle(samples=101)
     contact = LineContact(0.1102, 1.669e9, 0.1, 1.95e-6, asperity_set("calibrated-marian2023"))
-    with pytest.raises(ConvergenceError, match="step limit of 120 attempts") as err:
-        solve_transient(
-            contact,
-            cycle.time_s,
-            cycle.load_N / 0.0283,
-            cycle.entrainment_velocity_m_per_s,
-            cycle.sliding_velocity_m_per_s,
-            settings=SolverSettings(grid="core", nodes=101),
-            time_settings=TimeSettings(min_steps=100, max_attempts=120),
-        )
-    partial = err.value.partial
-    assert not partial.completed
+    partial = solve_transient(
+        contact,
+        cycle.time_s,
+        cycle.load_N / 0.0283,
+        cycle.entrainment_velocity_m_per_s,
+        cycle.sliding_velocity_m_per_s,
+        settings=SolverSettings(grid="core", nodes=101),
+        time_settings=TimeSettings(min_steps=100, max_attempts=120),
+    )
+    assert not partial.completed and partial.status == "stopped_max_attempts"
+    assert "step limit of 120 attempts" in partial.message
     assert len(partial.time_s) - 1 + partial.rejected_steps == 120
     assert 0 < partial.time_s[-1] < cycle.time_s[-1]
 

@@ -19,7 +19,8 @@ simplified Newton iteration and the counters — and advances it:
   step and restarted from its checkpoint gives bitwise the same steps as an uninterrupted
   run (the LU factors of the chord iteration are part of the state for that reason).
 
-:func:`kneetribo.solvers.ehl.transient.solve_transient` is a thin wrapper over this class.
+:func:`solve_transient` is a thin wrapper over this class; a run that stops early is returned
+with its status (``TransientSolution.status``), never raised.
 
 The initial state is the steady solution at the first time (with the entrainment floor of
 ``TimeSettings.minimum_initial_entrainment_fraction``), or an imposed separation with zero
@@ -42,7 +43,6 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from kneetribo.errors import ConvergenceError
 from kneetribo.physics import hertz
 from kneetribo.solvers.ehl.checkpoint import StepperCheckpoint, contact_from_dict, contact_to_dict
 from kneetribo.solvers.ehl.contact import Conditions, LineContact, SolverSettings, TimeSettings
@@ -225,16 +225,16 @@ def solve_transient(
         Where the run stalls (Newton fails at the smallest step), run it again from the start
         on ``2N - 1`` nodes, up to :data:`STALL_REFINEMENT_MAX_NODES`; the result's
         ``start_note`` says so and its ``settings.nodes`` is the grid used. False: return
-        (raise) at the first stall.
+        at the first stall.
 
     Returns
     -------
     TransientSolution
-        Every accepted step. If the run cannot continue (Newton fails even at the smallest
-        step) it raises :class:`ConvergenceError` whose ``partial`` attribute is the
-        ``TransientSolution`` of the steps already computed (``completed=False``).
+        Every accepted step, with the run's ``status``. A run that cannot continue (Newton
+        fails even at the smallest step, or the attempt limit is reached) is returned, not
+        raised: the steps computed so far with ``completed=False``, its ``status``
+        (:class:`RunStatus`) and a ``message`` naming the time and the residuals.
     """
-
     settings = settings or SolverSettings()
     refinements = []
     while True:
@@ -266,8 +266,6 @@ def solve_transient(
     if refinements:
         note = "; ".join([n for n in (solution.start_note, *refinements) if n])
         solution = dataclasses.replace(solution, start_note=note)
-    if not solution.completed:
-        raise ConvergenceError(solution.message, partial=solution)
     return solution
 
 
