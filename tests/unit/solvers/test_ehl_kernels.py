@@ -1,8 +1,8 @@
 """The compiled kernels of the JFO chord iteration against the NumPy code they replace.
 
 :mod:`kneetribo.solvers.ehl.kernels` does the arithmetic of
-:meth:`LineContactDiscretisation.residual`, :meth:`_Factorisation._solve_jfo`,
-:func:`_solve_with_fresh_complementarity` and the chord update in compiled loops; the
+:meth:`LineContactDiscretisation.residual`, :meth:`Factorisation._solve_jfo`,
+:func:`solve_with_fresh_complementarity` and the chord update in compiled loops; the
 NumPy code (``SolverSettings(kernels="numpy")``) is the reference. Piece by piece on
 states and factorisations of a real run, then whole runs.
 """

@@ -12,13 +12,13 @@ floor"). These kernels do the same arithmetic in loops compiled by numba:
   rows, load row) and the fields the Jacobian and the stop use;
 - :func:`jfo_jacobian_parts` — :meth:`LineContactDiscretisation.jfo_jacobian` (the
   Reynolds bands, the banded-times-kernel block and the complementarity pivots);
-- :func:`schur_reduce`, :func:`schur_complete` — :meth:`_Factorisation._solve_jfo` (the
+- :func:`schur_reduce`, :func:`schur_complete` — :meth:`Factorisation._solve_jfo` (the
   Schur-complement solve) before and after LAPACK's ``getrs`` on the Schur complement,
   and :func:`schur_reduce_columns`, :func:`schur_complete_columns` for several
   right-hand sides (the row updates' columns);
 - :func:`changed_complementarity_rows`, :func:`woodbury_correction` — the Woodbury update
   of the complementarity rows that changed (:func:`newton.solve_with_fresh_complementarity`);
-- :func:`schur_prepare`, :func:`schur_finish` — :meth:`_Factorisation.factorise_jfo` (the
+- :func:`schur_prepare`, :func:`schur_finish` — :meth:`Factorisation.factorise_jfo` (the
   elimination) around LAPACK's ``getrf`` and ``getrs`` of the dense cavitated block;
 - :func:`chord_update` — the damped update, its film and the correction norm.
 
