@@ -193,8 +193,8 @@ def knee_ehl(entrainment_m_per_s: float = 0.05) -> list[dict]:
                         "load_N_per_m": w,
                         "thickness_mm": None if t is None else t * 1e3,
                         "max_pressure_MPa": float(s.max_total_pressure_Pa) / 1e6,
-                        "central_film_um": float(s.central_film_m) * 1e6,
-                        "min_film_um": float(s.min_film_m) * 1e6,
+                        "central_film_um": float(s.central_film_thickness_m) * 1e6,
+                        "min_film_um": float(s.min_film_thickness_m) * 1e6,
                     }
                 )
     finally:

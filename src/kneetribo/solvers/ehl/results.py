@@ -107,24 +107,6 @@ class ContactSummary:
     inlet_mass_flow_kg_per_m_s: np.ndarray
     outlet_mass_flow_kg_per_m_s: np.ndarray
 
-    def __getattr__(self, name: str):
-        # Deprecated names from before the variable registry (kneetribo.variables), kept
-        # read-only for callers not yet moved (study/sensitivity.py, benchmarks/ehl.py).
-        try:
-            return getattr(self, _SUMMARY_RENAMED[name])
-        except KeyError:
-            raise AttributeError(name) from None
-
-
-#: Old field names of :class:`ContactSummary` → the registry names (deprecated aliases).
-_SUMMARY_RENAMED = {
-    "central_film_m": "central_film_thickness_m",
-    "min_film_m": "min_film_thickness_m",
-    "lambda_central": "film_parameter_central",
-    "lambda_min": "film_parameter_min",
-    "asperity_load_fraction": "asperity_load_share",
-}
-
 
 def contact_summary(
     disc: LineContactDiscretisation,
