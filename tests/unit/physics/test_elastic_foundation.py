@@ -356,7 +356,7 @@ def test_dm_insert_under_the_femoral_component(dm_meshes):
     assert insert.normals[:, 1] @ insert.areas_m2 > 0.9 * insert.areas_m2.sum()  # up, +y
     # lowered until the deepest face overlaps by 0.3 mm (identity rotation; the DM frames'
     # axes agree: x anterior-posterior, y superior, z medial for this right knee)
-    ty = 0.0419127  # m, found by bisection (benchmarks/contact.py)
+    ty = 0.0419127  # m, found by bisection (benchmarks/speed/contact.py)
     fp = ef.contact_pressures(insert, femur, I3, [0.0, ty, 0.0])
     assert fp.depth_m.max() == pytest.approx(3e-4, rel=2e-3)
     masks = ef.compartment_masks(insert)  # +z medial

@@ -105,7 +105,7 @@ def test_balance_of_the_cavitated_nodes_leaves_a_converged_state_alone():
 
 
 #: Cold-solve Newton iterations of the rough knee contact (sigma = 1.95 um) at the default
-#: settings over the convergence map (benchmarks/ehl_steady_map.py --rough), measured
+#: settings over the convergence map (benchmarks/maps/ehl_steady_map.py --rough), measured
 #: 8-15 (were 8-83 before the rough cold start balanced the cavitated nodes: the direct
 #: iteration failed at u = 0.5-1 m/s, M >= 10, and the speed continuation ran). A few
 #: points of the map with their measured counts; the bound has two iterations of slack.
@@ -174,7 +174,7 @@ def test_grid_sequencing_only_on_fine_graded_grids():
 
 
 #: Cold-solve Newton iterations of the rough knee contact with JFO cavitation at the default
-#: settings (benchmarks/ehl_steady_map.py --rough --cavitation jfo), measured with the mixed
+#: settings (benchmarks/maps/ehl_steady_map.py --rough --cavitation jfo), measured with the mixed
 #: dry-contact start (start.mixed_guess) and the content projected onto
 #: [0, 1] (JFO_NEWTON_CONTENT_RANGE); before both: 15, 13, 11, 10; the mixed start alone:
 #: 11, 10, 10, 10.
@@ -225,7 +225,7 @@ def test_steady_newton_factors_the_exact_jacobian(rough_contact, monkeypatch, mo
     )
     dropped = solve_steady(rough_contact, w, speed, settings)
     assert exact.newton.converged and dropped.newton.converged
-    # measured: 9 -> 8 at both points (benchmarks/ehl_steady_map.py --rough --cavitation jfo)
+    # measured: 9 -> 8 at both points (benchmarks/maps/ehl_steady_map.py --rough --cavitation jfo)
     assert exact.newton.iterations <= dropped.newton.iterations - 1
     for name in ("central_film_thickness_m", "min_film_thickness_m", "max_total_pressure_Pa"):
         expected = getattr(dropped.summary, name)
@@ -242,7 +242,7 @@ def test_jfo_content_projection_keeps_the_solution_in_fewer_iterations(
     monkeypatch.setattr(newton, "JFO_NEWTON_CONTENT_RANGE", (-math.inf, math.inf))
     free = solve_steady(rough_contact, w, speed, settings)
     assert projected.newton.converged and free.newton.converged
-    # measured: 11 -> 9 and 10 -> 8 (benchmarks/ehl_steady_map.py --rough --cavitation jfo)
+    # measured: 11 -> 9 and 10 -> 8 (benchmarks/maps/ehl_steady_map.py --rough --cavitation jfo)
     assert projected.newton.iterations <= free.newton.iterations - 2
     for name in ("central_film_thickness_m", "min_film_thickness_m", "max_total_pressure_Pa"):
         assert getattr(projected.summary, name) == pytest.approx(

@@ -1,6 +1,6 @@
 """The graded grid (``SolverSettings(grid="graded")``): construction, exact Jacobian, mass
 conservation, grid convergence and the accuracy at 201 nodes over Moes' M (docs/solver.md,
-"Accuracy per node"; the full map is benchmarks/ehl_accuracy.py)."""
+"Accuracy per node"; the full map is benchmarks/maps/ehl_accuracy.py)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from kneetribo.solvers.ehl.steady import solve_steady
 R, E_REDUCED, ETA, SPEED = 0.1102, 1.669e9, 0.1, 0.05
 
 #: Grid-converged central films [m] at u = 0.05 m/s, smooth knee pair, w from M
-#: (benchmarks/ehl_accuracy.py: Richardson from the graded grid at 401/801/1601 nodes;
+#: (benchmarks/maps/ehl_accuracy.py: Richardson from the graded grid at 401/801/1601 nodes;
 #: observed orders in the docstring of test_graded_grid_converges_at_second_order).
 REFERENCE_CENTRAL_FILM_M = {10.0: 1.36513e-06, 100.0: 8.13710e-07, 1000.0: 5.08960e-07}
 

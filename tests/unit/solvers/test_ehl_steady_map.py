@@ -1,6 +1,6 @@
 """Cold steady solves over Moes' M: iterations, the adaptive domain, the dry-contact start.
 
-The full map (M = 1 ... 10000 × u = 0.5 mm/s ... 1 m/s) is benchmarks/ehl_steady_map.py and
+The full map (M = 1 ... 10000 × u = 0.5 mm/s ... 1 m/s) is benchmarks/maps/ehl_steady_map.py and
 docs/solver.md; here a few fast points.
 """
 

@@ -1,6 +1,6 @@
 """Dense, slow, obviously correct reference solver of the discrete mixed-EHL line contact.
 
-A test oracle (and the baseline of ``benchmarks/ehl.py``) for :mod:`kneetribo.solvers.ehl`.
+A test oracle (and the baseline of ``benchmarks/speed/ehl.py``) for :mod:`kneetribo.solvers.ehl`.
 It solves *the same discrete equations* as the fast solver, written independently of that
 module's internals and with no speed tricks:
 

@@ -109,7 +109,7 @@ class ContactSummary:
 
     def __getattr__(self, name: str):
         # Deprecated names from before the variable registry (kneetribo.variables), kept
-        # read-only for callers not yet moved (study/sensitivity.py, benchmarks/ehl.py).
+        # read-only for callers not yet moved (study/sensitivity.py, benchmarks/speed/ehl.py).
         try:
             return getattr(self, _SUMMARY_RENAMED[name])
         except KeyError:

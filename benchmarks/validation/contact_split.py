@@ -6,7 +6,8 @@ with the free-body split of the same cycle, with DM's fluoroscopy and (``--tribo
 stage 3. Run (2 shared cores: ~2-4 min for 101 frames, stage 3 ~10 s)::
 
     PYTHONPATH=src KNEETRIBO_DATA=/work/shared/data OPENBLAS_NUM_THREADS=1 \\
-        python benchmarks/contact_split.py CYCLE.nc --model SCALED.osim --out OUT [--tribo]
+        python benchmarks/validation/contact_split.py CYCLE.nc --model SCALED.osim --out OUT \\
+        [--tribo]
 
 ``--model``: the stage-1 scaled model (``cache/scale-*/subject.osim``) for the reaction's
 reference point; without it the knee centres are identified.

@@ -31,7 +31,7 @@ reaction side by side:
 Run (2 shared cores: ~80 s per trial from an empty cache)::
 
     PYTHONPATH=src KNEETRIBO_DATA=/work/shared/data MPLBACKEND=Agg OPENBLAS_NUM_THREADS=1 \\
-        python benchmarks/dm_overground.py --out OUT [--trials og1 og3] \\
+        python benchmarks/validation/dm_overground.py --out OUT [--trials og1 og3] \\
         [--knee-option "--knee-split contact"]
 
 ``--knee-option`` (a string, split like a shell command; repeatable) goes verbatim to

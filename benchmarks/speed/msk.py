@@ -1,7 +1,7 @@
 """Benchmark: stage 1 on one DM og1 gait cycle, free-body knee vs force-dependent knee, or
 (``--model``) the whole of stage 1 on DM.osim itself.
 
-Run with ``KNEETRIBO_DATA`` set: ``python benchmarks/msk.py [--model]``.
+Run with ``KNEETRIBO_DATA`` set: ``python benchmarks/speed/msk.py [--model]``.
 
 ``--model``: ``run_subject_model_msk`` on og1 from a fresh cache, twice in the same process:
 the first run pays the one-off ``dmmodel`` step (model copies and the passive sweep of the IK

@@ -1,6 +1,6 @@
 """Benchmark of the elastic-foundation contact: the DM implant, and a naive all-pairs baseline.
 
-Run ``python benchmarks/contact.py [--json] [--calls N]``. Everything is timed in this one
+Run ``python benchmarks/speed/contact.py [--json] [--calls N]``. Everything is timed in this one
 process, so the ratio against the brute-force reference (every target ray against every
 casting triangle, :func:`kneetribo.physics.ray_casting.reference_depths_m`) is
 meaningful on a loaded machine; absolute times are not. BLAS threads are pinned to one.

@@ -1,6 +1,6 @@
 """Convergence map of the cold steady EHL solve: Moes' M × entrainment speed.
 
-Run ``python benchmarks/ehl_steady_map.py [--rough] [--nodes N] [--uniform [--fixed-domain]]
+Run ``python benchmarks/maps/ehl_steady_map.py [--rough] [--nodes N] [--uniform [--fixed-domain]]
 [--json]``. By default each point is one cold
 :func:`kneetribo.solvers.ehl.steady.solve_steady` with its default settings
 (``STEADY_DEFAULT_SETTINGS``: graded grid, adaptive domain, 201 nodes; ``--nodes`` changes

@@ -1,6 +1,6 @@
 """Bonded-layer kernel: build timings, the knee case (dry and lubricated), DM's insert thickness.
 
-Run ``python benchmarks/layer_kernel.py [--json] [--no-ehl]``. Prints
+Run ``python benchmarks/speed/layer_kernel.py [--json] [--no-ehl]``. Prints
 
 - the time to build the layer influence matrix (cold cache) at 201/801/3201 nodes on the
   solver's default domain [-4, 4] for t/a = 0.05, 2.5 and 1000;

@@ -1,6 +1,6 @@
 """Robustness map of the transient EHL solver at its defaults: does every run complete?
 
-Run ``python benchmarks/ehl_transient_map.py [--json]``. Knee pair (R = 0.1102 m,
+Run ``python benchmarks/maps/ehl_transient_map.py [--json]``. Knee pair (R = 0.1102 m,
 E' = 1.669 GPa, eta = 0.1 Pa s), smooth and rough (sigma = 1.95 um, calibrated asperities),
 default ``SolverSettings()`` (the 201-node core grid on [-4, 4]) and ``TimeSettings()``:
 

@@ -7,7 +7,7 @@ cycle file; skipped when the file is missing) — for the code of this tree and 
 of a baseline git revision (``--baseline``, default the commit before the step-cost work;
 its ``src`` is exported with ``git archive`` into a temporary directory). Run::
 
-    KNEETRIBO_DATA=/work/shared/data python benchmarks/ehl_step_cost.py [--repeats 3]
+    KNEETRIBO_DATA=/work/shared/data python benchmarks/speed/ehl_step_cost.py [--repeats 3]
         [--baseline REV | --no-baseline] [--cycle-file PATH] [--cavitation {penalty,jfo}]
         [--roughness RMS_M] [--json]
 
@@ -45,11 +45,11 @@ from pathlib import Path  # noqa: E402
 
 #: The commit before the step-cost work (the "old code path" the ratio is measured against).
 DEFAULT_BASELINE = "23cd2ee"
-#: Contact length of the gait example [m] (as in benchmarks/ehl.py).
+#: Contact length of the gait example [m] (as in benchmarks/speed/ehl.py).
 GAIT_CONTACT_LENGTH_M = 0.0283
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 #: DM's treadmill cycle 1 from the example study's stage-1 output, as
-#: ``python benchmarks/study.py --part tribo`` leaves it in benchmarks/.cache (skipped when
+#: ``python benchmarks/speed/study.py --part tribo`` leaves it in benchmarks/.cache (skipped when
 #: missing; ``--cycle-file`` names another).
 DEFAULT_CYCLE_FILE = str(
     REPO

@@ -2,9 +2,9 @@
 
 Run from the project root (after ``pip install -e ".[all]"``, ``KNEETRIBO_DATA`` set)::
 
-    python benchmarks/study.py                 # both parts
-    python benchmarks/study.py --part tribo    # the 48-run tribo part only
-    python benchmarks/study.py --json
+    python benchmarks/speed/study.py                 # both parts
+    python benchmarks/speed/study.py --part tribo    # the 48-run tribo part only
+    python benchmarks/speed/study.py --json
 
 Part ``tribo``: 48 tribo-contact tasks (3 subjects × 8 cycles × 2 compartments, the
 paper's study size), built from the example study's stage-1 cycle files — DM's 8 treadmill
@@ -35,7 +35,8 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-HERE = Path(__file__).resolve().parent
+#: benchmarks/ (the stage-1 cache is benchmarks/.cache, shared with ehl_step_cost.py)
+BENCHMARKS = Path(__file__).resolve().parents[1]
 
 
 class PeakMemory:
@@ -160,7 +161,7 @@ def main() -> None:
     parser.add_argument("--part", choices=["tribo", "study", "all"], default="all")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     args = parser.parse_args()
-    cache = HERE / ".cache"
+    cache = BENCHMARKS / ".cache"
     cache.mkdir(exist_ok=True)
     out = {"cpu_count": os.cpu_count()}
     if args.part in ("tribo", "all"):

@@ -1,10 +1,10 @@
 """A fair speed baseline for the steady EHL solve: a vectorised dense Newton at equal accuracy.
 
-Run ``python benchmarks/ehl_fair_baseline.py [--moes 26 1000] [--reference-nodes 401 801 1601]
+Run ``python benchmarks/speed/ehl_fair_baseline.py [--moes 26 1000] [--reference-nodes 401 801 1601]
 [--nodes 401 561 ...]`` (prints one JSON object; about 10 min, most of it the M = 1000
 baseline at 4601 and 5321 nodes).
 
-``benchmarks/ehl.py`` times the package against the test oracle
+``benchmarks/speed/ehl.py`` times the package against the test oracle
 :mod:`kneetribo.solvers.ehl.reference` (a finite-difference Jacobian built column by column in
 Python loops), which is not a fair speed baseline. This script writes the straightforward
 solver a competent user would write for the same problem, and times both at equal or better
@@ -29,12 +29,12 @@ accuracy of the central film:
 
 The package solve is ``solve_steady(contact, w, u_m)`` with its defaults (graded grid of
 201 nodes on the adaptive domain). Errors are against the Richardson extrapolation of
-graded-grid solves at ``--reference-nodes`` (``benchmarks/ehl_accuracy.py``'s ``solve`` and
+graded-grid solves at ``--reference-nodes`` (``benchmarks/maps/ehl_accuracy.py``'s ``solve`` and
 ``richardson``). Correctness check: the baseline's converged central film agrees with the
 package's uniform-grid solve on the same grid (same nodes and domain) to < 0.1 %.
 
 All in one process, one BLAS thread; the ratio baseline/package is meaningful, absolute
-times are not. Results: docs/solver.md ("Fair baseline (benchmarks/ehl_fair_baseline.py)").
+times are not. Results: docs/solver.md ("Fair baseline (benchmarks/speed/ehl_fair_baseline.py)").
 """
 
 from __future__ import annotations
@@ -52,7 +52,9 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+# benchmarks/maps/ehl_accuracy.py: the reference solves and the Richardson limit
+BENCHMARKS = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(BENCHMARKS, "maps"))
 import ehl_accuracy  # noqa: E402
 
 R, E_REDUCED, ETA, SPEED = (

@@ -28,7 +28,7 @@ knee's first peaks (about 2.5–3.1 BW over og1–og9, og1 ≈ 2.8 BW) are from
 ``../shared/notes/knee-force.md``: the eTibia channels are not in the data. Run from the
 repository root::
 
-    KNEETRIBO_DATA=../shared/data python benchmarks/dm_subject_model.py --out OUT \\
+    KNEETRIBO_DATA=../shared/data python benchmarks/validation/dm_subject_model.py --out OUT \\
         [--trials og1 og3] [--presets volume-weighted-2] [--no-run]
 """
 

@@ -11,7 +11,7 @@ Both GRFs are compared as inverse dynamics sees them: low-passed at the pipeline
 
 Run (about 2 min per trial on 2 cores, niced; the step cache makes reruns fast)::
 
-    KNEETRIBO_DATA=/path/to/data nice -n 10 python benchmarks/grf_validation.py \
+    KNEETRIBO_DATA=/path/to/data nice -n 10 python benchmarks/validation/grf_validation.py \
         --out out/grf_validation [--trials og1 og3] [--no-knee]
 
 Writes ``grf_validation.json``, ``grf_validation.md`` (the tables of docs/grf.md) and one

@@ -1,6 +1,6 @@
 """Accuracy per node of the cold steady EHL solve against a grid-converged value, over Moes' M.
 
-Run ``python benchmarks/ehl_accuracy.py [--moes 1 10 26 100 1000 10000] [--nodes 201]
+Run ``python benchmarks/maps/ehl_accuracy.py [--moes 1 10 26 100 1000 10000] [--nodes 201]
 [--reference-nodes 401 801 1601] [--json]``.
 
 Knee pair (R = 0.1102 m, E' = 1.669 GPa, eta = 0.1 Pa s), smooth, ``u_m`` = 0.05 m/s; the

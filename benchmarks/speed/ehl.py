@@ -1,6 +1,6 @@
 """Benchmark of the tribo-contact solver: one gait cycle of one compartment, and a steady solve.
 
-Run ``python benchmarks/ehl.py [--json] [--nodes N] [--min-steps K]``. Everything is timed in
+Run ``python benchmarks/speed/ehl.py [--json] [--nodes N] [--min-steps K]``. Everything is timed in
 this one process, so ratios (penalty against JFO cavitation, the steady solve against the
 dense reference implementation :mod:`kneetribo.solvers.ehl.reference`) are meaningful even
 on a loaded machine; absolute times are not. BLAS threads are pinned to one before NumPy
