@@ -17,17 +17,21 @@ sum velocity of Moes 1992); M = 26 is the issue's knee case (w = 35.3 kN/m). For
   stages of the cold solve), wall time, or the failure.
 
 All in one process, one BLAS thread; times are comparable only within a run. The results
-are in docs/solver.md ("Accuracy per node").
+are in docs/solver.md ("Accuracy per node"). ``--json``: one object, ``{"cases": [one per M],
+"machine": header}``.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the harness
+import harness  # noqa: E402
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
@@ -128,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--moes", type=float, nargs="*", default=MOES_LOADS)
     parser.add_argument("--nodes", type=int, nargs="*", default=[201])
     parser.add_argument("--reference-nodes", type=int, nargs="*", default=[401, 801, 1601])
-    parser.add_argument("--json", action="store_true")
+    harness.add_json_flag(parser)
     parser.add_argument("--cavitation", choices=("jfo", "penalty"), default=None)
     args = parser.parse_args(argv)
     if args.cavitation is not None:
@@ -138,8 +142,9 @@ def main(argv: list[str] | None = None) -> int:
     greenwood_tripp.f52(1.0)
     results = [study(m, args.nodes, args.reference_nodes) for m in args.moes]
     if args.json:
-        print(json.dumps(results))
+        harness.print_json({"cases": results})
         return 0
+    harness.print_header()
     for res in results:
         ref = res["reference"]
         print(

@@ -20,6 +20,8 @@ repeat the same numbers along u (it checks the scaling).
 smooth M = 26 case (35.3 kN/m, 0.05 m/s) at each node count with grid sequencing (the
 default) and without it, and prints their agreement, and ``--split`` the time per
 residual, Jacobian and LU at the largest N. The results are in docs/solver.md.
+``--json``: one object, ``{"rows": [one per point, or per node count and the split],
+"machine": header}``.
 """
 
 from __future__ import annotations
@@ -31,6 +33,10 @@ import os
 import sys
 import time
 from dataclasses import replace
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the harness
+import harness  # noqa: E402
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
@@ -185,12 +191,8 @@ def time_split(n: int) -> dict:
     z = sol.unknowns
 
     def best(fn):
-        times = []
-        for _ in range(3):
-            start = time.perf_counter()
-            out = fn()
-            times.append(time.perf_counter() - start)
-        return min(times), out
+        timing = harness.best_of(3, fn)
+        return timing.best_s, timing.result
 
     t_res, (r, fields) = best(lambda: disc.residual(z, cond))
     t_jac, jac = best(lambda: disc.jacobian(fields, cond))
@@ -223,13 +225,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--cavitation", choices=("penalty", "jfo"), default=None, help="default: the default"
     )
-    parser.add_argument("--json", action="store_true")
+    harness.add_json_flag(parser)
     args = parser.parse_args(argv)
     if args.nodes_sweep is not None:
         rows = nodes_sweep(args.nodes_sweep or [201, 801, 1601, 3201], args.split)
         if args.json:
-            print(json.dumps(rows))
+            harness.print_json({"rows": rows})
             return 0
+        harness.print_header()
         print(f"smooth, w = {SWEEP_LOAD:g} N/m, u = {SWEEP_SPEED:g} m/s (M = 26), graded")
         print(
             "| nodes | iterations (+coarse) | wall | plain cold: it, wall "
@@ -260,8 +263,9 @@ def main(argv: list[str] | None = None) -> int:
         settings = replace(settings, cavitation=args.cavitation)
     rows = [point(m, u, contact, settings) for m in args.moes for u in args.speeds]
     if args.json:
-        print(json.dumps(rows))
+        harness.print_json({"rows": rows})
         return 0
+    harness.print_header()
     grid = "graded" if settings.grid == "graded" else "uniform"
     domain = "[-4, 4]" if args.fixed_domain else "adaptive"
     print(

@@ -30,6 +30,10 @@ import math
 import os
 import sys
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the harness
+import harness  # noqa: E402
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
@@ -137,7 +141,7 @@ def sweeps() -> list[dict]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    harness.add_json_flag(parser)
     parser.add_argument("--grid", default=None, help="transient grid (default: the settings')")
     args = parser.parse_args(argv)
     global GRID
@@ -146,8 +150,9 @@ def main(argv: list[str] | None = None) -> int:
     out = {"approach": approach_map(), "sweeps": sweeps()}
     out["wall_s"] = time.perf_counter() - start
     if args.json:
-        print(json.dumps(out, indent=1))
+        harness.print_json(out, indent=1)
         return 0
+    harness.print_header()
     for surface in ("smooth", "rough"):
         print(
             f"\napproach from 3x Moes' film, {surface}: status, nodes, steps, "

@@ -18,10 +18,13 @@ with the analytic contact Jacobian (warm-started ray casting).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the harness
+import harness  # noqa: E402
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -38,12 +41,8 @@ def _rot_x(angle_rad):
 def _best_time(fn, calls):
     """(best wall time, median wall time, mean CPU time of this process) per call [s]."""
     fn()  # warm-up (builds the search grid cache)
-    times = []
     c0 = time.process_time()
-    for _ in range(calls):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
+    times = harness.best_of(calls, fn).times_s
     cpu = (time.process_time() - c0) / calls
     return min(times), sorted(times)[len(times) // 2], cpu
 
@@ -63,7 +62,7 @@ def _grid_mesh(half_m, spacing_m, height, up, rc):
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    harness.add_json_flag(parser)
     parser.add_argument("--calls", type=int, default=20, help="timed calls per case")
     parser.add_argument("--depth", type=float, default=3e-4, help="peak overlap [m]")
     parser.add_argument("--load", type=float, default=2000.0, help="pose D load [N]")
@@ -284,8 +283,9 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     if args.json:
-        print(json.dumps(out))
+        harness.print_json(out)
     else:
+        harness.print_header()
         for key, value in out.items():
             print(f"{key:58s} {value}")
     return 0

@@ -18,10 +18,13 @@ with like: the reference's model (penalty cavitation, uniform grid on [-4, 4]).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the harness
+import harness  # noqa: E402
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -30,7 +33,7 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    harness.add_json_flag(parser)
     parser.add_argument("--nodes", type=int, default=201, help="grid nodes (default 201)")
     parser.add_argument(
         "--min-steps", type=int, default=None, help="minimum time steps (default: TimeSettings)"
@@ -64,13 +67,9 @@ def main(argv: list[str] | None = None) -> int:
     }
     for name, solver in runs.items():
         stage = TriboContactStage(solver=solver, time=time_settings)
-        result = stage.run(cycle, length)  # warm-up (caches, first-call costs)
-        walls = []
-        for _ in range(args.repeats):
-            start = time.perf_counter()
-            result = stage.run(cycle, length)
-            walls.append(time.perf_counter() - start)
-        cycles[name] = (min(walls), result)
+        stage.run(cycle, length)  # warm-up (caches, first-call costs)
+        timing = harness.best_of(args.repeats, lambda stage=stage: stage.run(cycle, length))
+        cycles[name] = (timing.best_s, timing.result)
     contact = stage.contact()
     cycle_wall, result = cycles["jfo"]
     sol = result.solution
@@ -129,8 +128,9 @@ def main(argv: list[str] | None = None) -> int:
         ],
     }
     if args.json:
-        print(json.dumps(out))
+        harness.print_json(out)
     else:
+        harness.print_header()
         for key, value in out.items():
             print(f"{key:40s} {value}")
     return 0
@@ -172,13 +172,11 @@ def linear_algebra_floor(nodes: int, sol) -> float:
     vector = rng.standard_normal(nodes + 1)
 
     def best(fn, number):
-        times = []
-        for _ in range(5):
-            start = time.perf_counter()
+        def batch():
             for _ in range(number):
                 fn()
-            times.append((time.perf_counter() - start) / number)
-        return min(times)
+
+        return harness.best_of(5, batch).best_s / number
 
     factorise = best(lambda: lapack.dgetrf(schur), 50) + best(lambda: bands @ kernel, 50)
     solve = best(lambda: lapack.dgetrs(lu, piv, vector), 500)

@@ -1,8 +1,9 @@
 """A fair speed baseline for the steady EHL solve: a vectorised dense Newton at equal accuracy.
 
-Run ``python benchmarks/speed/ehl_fair_baseline.py [--moes 26 1000] [--reference-nodes 401 801 1601]
-[--nodes 401 561 ...]`` (prints one JSON object; about 10 min, most of it the M = 1000
-baseline at 4601 and 5321 nodes).
+Run ``python benchmarks/speed/ehl_fair_baseline.py [--moes 26 1000]
+[--reference-nodes 401 801 1601] [--nodes 401 561 ...] [--json]`` (prints one JSON object, with
+or without ``--json``, the machine header under ``"machine"``; about 10 min, most of it the
+M = 1000 baseline at 4601 and 5321 nodes).
 
 ``benchmarks/speed/ehl.py`` times the package against the test oracle
 :mod:`kneetribo.solvers.ehl.reference` (a finite-difference Jacobian built column by column in
@@ -40,11 +41,14 @@ times are not. Results: docs/solver.md ("Fair baseline (benchmarks/speed/ehl_fai
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the harness
+import harness  # noqa: E402
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -53,8 +57,7 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 # benchmarks/maps/ehl_accuracy.py: the reference solves and the Richardson limit
-BENCHMARKS = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(BENCHMARKS, "maps"))
+sys.path.insert(0, str(harness.BENCHMARKS / "maps"))
 import ehl_accuracy  # noqa: E402
 
 R, E_REDUCED, ETA, SPEED = (
@@ -236,12 +239,8 @@ def package_solve(w: float, settings=None, repeats: int = 1):
     from kneetribo.solvers.ehl.steady import solve_steady
 
     contact = LineContact(R, E_REDUCED, ETA)
-    walls = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        sol = solve_steady(contact, w, SPEED, settings)
-        walls.append(time.perf_counter() - start)
-    return sol, min(walls)
+    timing = harness.best_of(repeats, lambda: solve_steady(contact, w, SPEED, settings))
+    return timing.result, timing.best_s
 
 
 def study(moes_load: float, reference_nodes: list[int], sweep: list[int]) -> dict:
@@ -350,12 +349,13 @@ def main(argv: list[str] | None = None) -> int:
         default=BASELINE_NODES,
         help="uniform node counts tried in turn until the package's accuracy is reached",
     )
+    harness.add_json_flag(parser, help="the same JSON object as the default output")
     args = parser.parse_args(argv)
     from kneetribo.physics import greenwood_tripp
 
     greenwood_tripp.f52(1.0)
     results = [study(m, args.reference_nodes, args.nodes) for m in args.moes]
-    print(json.dumps({"cases": results}, indent=1))
+    harness.print_json({"cases": results}, indent=1)
     ok = all(r.get("check_same_grid", {}).get("passed", False) for r in results)
     return 0 if ok else 1
 

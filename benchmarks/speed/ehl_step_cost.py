@@ -43,17 +43,20 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the harness
+import harness  # noqa: E402
+
 #: The commit before the step-cost work (the "old code path" the ratio is measured against).
 DEFAULT_BASELINE = "23cd2ee"
 #: Contact length of the gait example [m] (as in benchmarks/speed/ehl.py).
 GAIT_CONTACT_LENGTH_M = 0.0283
-REPO = Path(__file__).resolve().parents[2]
+REPO = harness.REPO
 #: DM's treadmill cycle 1 from the example study's stage-1 output, as
 #: ``python benchmarks/speed/study.py --part tribo`` leaves it in benchmarks/.cache (skipped when
 #: missing; ``--cycle-file`` names another).
 DEFAULT_CYCLE_FILE = str(
-    REPO
-    / "benchmarks/.cache/example-stage1/msk/DM/tmf_slow1/c01"
+    harness.CACHE
+    / "example-stage1/msk/DM/tmf_slow1/c01"
     / "DM_ngait_tmf_slow1_new_right_cycle1.nc"
 )
 
@@ -163,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="the gait example's roughness RMS [m] (0: smooth; default the stage's)",
     )
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    harness.add_json_flag(parser)
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -206,8 +209,9 @@ def main(argv: list[str] | None = None) -> int:
                 for name in best["current"]
             }
     if args.json:
-        print(json.dumps(out))
+        harness.print_json(out)
         return 0
+    harness.print_header()
     for name in best["current"]:
         line = f"{name:10s} current {best['current'][name]:.3f} s"
         if "speedup" in out:

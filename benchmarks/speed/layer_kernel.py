@@ -19,10 +19,13 @@ Run ``python benchmarks/speed/layer_kernel.py [--json] [--no-ehl]``. Prints
 from __future__ import annotations
 
 import argparse
-import json
 import os
+import sys
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the harness
+import harness  # noqa: E402
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -204,7 +207,7 @@ def knee_ehl(entrainment_m_per_s: float = 0.05) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    harness.add_json_flag(parser)
     parser.add_argument("--no-ehl", action="store_true", help="skip the steady EHL solves")
     args = parser.parse_args(argv)
     data_dir = Path(os.environ.get("KNEETRIBO_DATA", "data"))
@@ -218,8 +221,9 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_ehl:
         result["knee_ehl"] = knee_ehl()
     if args.json:
-        print(json.dumps(result, indent=1))
+        harness.print_json(result, indent=1)
         return 0
+    harness.print_header()
     print("build time of the layer matrix [s] (cold cache / cached / half-space)")
     for r in result["timings"]:
         print(

@@ -1,7 +1,7 @@
 """Benchmark: stage 1 on one DM og1 gait cycle, free-body knee vs force-dependent knee, or
 (``--model``) the whole of stage 1 on DM.osim itself.
 
-Run with ``KNEETRIBO_DATA`` set: ``python benchmarks/speed/msk.py [--model]``.
+Run with ``KNEETRIBO_DATA`` set: ``python benchmarks/speed/msk.py [--model] [--json]``.
 
 ``--model``: ``run_subject_model_msk`` on og1 from a fresh cache, twice in the same process:
 the first run pays the one-off ``dmmodel`` step (model copies and the passive sweep of the IK
@@ -16,15 +16,22 @@ free-body run (IK + ID + SO + JR; target ≤ 60 s on 2 cores) comes first, then 
 force-dependent knee on the *same* cache, so the second run adds only the step ``contact``
 (muscles and DM's implant knee per frame; target ≤ 3 min per cycle on one core). Prints a JSON
 with the seconds of each step and the ratio of the two totals.
+
+Either way the output is one JSON object (indented), with the machine header under
+``"machine"``; ``--json`` is accepted for uniformity with the other benchmarks.
 """
 
 from __future__ import annotations
 
-import json
+import argparse
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the harness
+import harness  # noqa: E402
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy loads (see README)
 
@@ -86,17 +93,26 @@ def main_own_model() -> None:
         folder = Path(tmp)
         first = _run_own_model(folder / "first", folder / "models")
         second = _run_own_model(folder / "second", folder / "models")
-    print(json.dumps({"first_run": first, "second_run": second,
-                      "target_s_per_cycle": 90.0,
-                      "ratio_second_to_first": second["total_wall_s"] / first["total_wall_s"]},
-                     indent=1, default=str))
+    harness.print_json({"first_run": first, "second_run": second,
+                        "target_s_per_cycle": 90.0,
+                        "ratio_second_to_first": second["total_wall_s"] / first["total_wall_s"]},
+                       indent=1, default=str)
 
 
-def main() -> None:
-    """Both knees on one fresh cache; per-step seconds and the ratio as JSON."""
-    import sys
-
-    if "--model" in sys.argv[1:]:
+def main(argv: list[str] | None = None) -> None:
+    """Both knees on one fresh cache (or ``--model``); per-step seconds and the ratio as JSON."""
+    parser = argparse.ArgumentParser(
+        description="Benchmark of stage 1 on one DM og1 gait cycle: free-body vs force-dependent"
+        " knee, or (--model) the whole of stage 1 on DM.osim."
+    )
+    parser.add_argument(
+        "--model",
+        action="store_true",
+        help="the whole of stage 1 on DM.osim (run_subject_model_msk), twice from a fresh cache",
+    )
+    harness.add_json_flag(parser, help="the same JSON object as the default output")
+    args = parser.parse_args(argv)
+    if args.model:
         main_own_model()
         return
     with tempfile.TemporaryDirectory() as tmp:
@@ -104,7 +120,7 @@ def main() -> None:
         free = _run("free-body", folder, folder / "cache")
         fdk = _run("force-dependent", folder, folder / "cache")
     core = sum(free["steps_s"][k] for k in ("ik", "id", "so", "jr"))
-    print(json.dumps({
+    harness.print_json({
         "free_body": free,
         "force_dependent": fdk,
         "free_body_ik_id_so_jr_s": core,
@@ -112,7 +128,7 @@ def main() -> None:
         "force_dependent_contact_target_s_per_cycle": 180.0,
         "ratio_force_dependent_step_to_free_body_stage": (
             fdk["contact_s_per_cycle"][0] / free["total_wall_s"]),
-    }, indent=1))
+    }, indent=1)
 
 
 if __name__ == "__main__":

@@ -33,10 +33,10 @@ import threading
 import time
 from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the harness
+import harness  # noqa: E402
 
-#: benchmarks/ (the stage-1 cache is benchmarks/.cache, shared with ehl_step_cost.py)
-BENCHMARKS = Path(__file__).resolve().parents[1]
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 class PeakMemory:
@@ -159,9 +159,9 @@ def study_part(cache: Path) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", choices=["tribo", "study", "all"], default="all")
-    parser.add_argument("--json", action="store_true", help="print the results as JSON")
+    harness.add_json_flag(parser)
     args = parser.parse_args()
-    cache = BENCHMARKS / ".cache"
+    cache = harness.CACHE  # benchmarks/.cache, shared with ehl_step_cost.py
     cache.mkdir(exist_ok=True)
     out = {"cpu_count": os.cpu_count()}
     if args.part in ("tribo", "all"):
@@ -169,8 +169,9 @@ def main() -> None:
     if args.part in ("study", "all"):
         out["example_study"] = study_part(cache)
     if args.json:
-        print(json.dumps(out, indent=1))
+        harness.print_json(out, indent=1)
         return
+    harness.print_header()
     for name, part in out.items():
         if name == "cpu_count":
             continue

@@ -10,7 +10,10 @@ stage 3. Run (2 shared cores: ~2-4 min for 101 frames, stage 3 ~10 s)::
         [--tribo]
 
 ``--model``: the stage-1 scaled model (``cache/scale-*/subject.osim``) for the reaction's
-reference point; without it the knee centres are identified.
+reference point; without it the knee centres are identified. Prints the per-frame progress
+and the summary (``OUT/contact_split_summary.json``, with the machine header under
+``"machine"``); ``--json``: the progress on stderr, only the summary (one JSON object, with the
+header) on stdout.
 """
 
 from __future__ import annotations
@@ -18,10 +21,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the harness
+import harness  # noqa: E402
 
 
 def _peaks(total, percent):
@@ -46,7 +53,11 @@ def main() -> None:
                     help="a study's tribo task file (.nc) whose chain (implant, tribo) to use")
     ap.add_argument("--key-frames", default=None,
                     help="frames to tabulate, name=index,... (default: peaks and valley)")
+    harness.add_json_flag(ap, help="progress on stderr; the summary (one JSON object) on stdout")
     args = ap.parse_args()
+    log = sys.stderr if args.json else sys.stdout
+    if not args.json:
+        harness.print_header()
     data = Path(os.environ.get("KNEETRIBO_DATA", "/work/shared/data"))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -73,7 +84,7 @@ def main() -> None:
 
     def progress(j, n, res):
         print(f"{j + 1}/{n} {res.report.summary()} med {res.contact_force_N['medial']:.0f} "
-              f"lat {res.contact_force_N['lateral']:.0f}", flush=True)
+              f"lat {res.contact_force_N['lateral']:.0f}", file=log, flush=True)
 
     t0 = time.perf_counter()
     result = solve_contact_cycle(knee, reaction, frames=frames, frame_map=fmap,
@@ -206,8 +217,11 @@ def main() -> None:
             tribo_out[name] = r
         summary["tribo"] = tribo_out
     with open(out / "contact_split_summary.json", "w") as fh:
-        json.dump(summary, fh, indent=1, default=float)
-    print(json.dumps(summary, indent=1, default=float))
+        json.dump(harness.with_header(summary), fh, indent=1, default=float)
+    if args.json:
+        harness.print_json(summary, indent=1, default=float)
+    else:
+        print(json.dumps(summary, indent=1, default=float))
 
 
 if __name__ == "__main__":

@@ -37,8 +37,10 @@ Run (2 shared cores: ~80 s per trial from an empty cache)::
 ``--knee-option`` (a string, split like a shell command; repeatable) goes verbatim to
 ``kneetribo msk``; default: ``--knee-split contact``, or ``--knee force-dependent`` when the
 command has that option instead (read from ``kneetribo msk --help``). Writes
-``OUT/dm_overground.json`` and ``OUT/dm_overground.md``; each trial's stage-1 output in
-``OUT/<trial>/`` (log ``OUT/<trial>/msk.log``). Failures are recorded, not hidden.
+``OUT/dm_overground.json`` (with the machine header under ``"machine"``) and
+``OUT/dm_overground.md``; each trial's stage-1 output in ``OUT/<trial>/`` (log
+``OUT/<trial>/msk.log``). Failures are recorded, not hidden. ``--json``: the progress lines on
+stderr and the whole result (``dm_overground.json``'s object) on stdout.
 """
 
 from __future__ import annotations
@@ -54,6 +56,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the harness
+import harness  # noqa: E402
 
 TRIALS = ("og1", "og3", "og4", "og5", "og6", "og7", "og9")
 MISSING = ("og2", "og8")
@@ -394,7 +399,11 @@ def main() -> None:
     ap.add_argument("--no-run", action="store_true",
                     help="only tabulate the outputs already in OUT/<trial> (the wall times "
                          "and commands of OUT/dm_overground.json are kept)")
+    harness.add_json_flag(ap, help="progress on stderr; the result (one JSON object) on stdout")
     args = ap.parse_args()
+    log = sys.stderr if args.json else sys.stdout
+    if not args.json:
+        harness.print_header()
     knee_option = ([a for s in args.knee_option for a in shlex.split(s)]
                    if args.knee_option else default_knee_option())
     for t in args.trials:
@@ -420,7 +429,7 @@ def main() -> None:
                   "(the minimum between the two); no trough without two clear peaks"),
               "trials": []}
     print(f"kneetribo msk … {result['knee_option']}  ({len(args.trials)} trials → {out})",
-          flush=True)
+          file=log, flush=True)
     before = {}
     if args.no_run and (out / "dm_overground.json").is_file():
         before = {t["trial"]: t for t in
@@ -456,11 +465,14 @@ def main() -> None:
                          f"{k.get('not_converged', 'n/a')}")
         else:
             line += " — failed, see " + str(out / trial / "msk.log")
-        print(line, flush=True)
+        print(line, file=log, flush=True)
         result["trials"].append(entry)
-        (out / "dm_overground.json").write_text(json.dumps(result, indent=1, default=float))
+        (out / "dm_overground.json").write_text(
+            json.dumps(harness.with_header(result), indent=1, default=float))
         (out / "dm_overground.md").write_text(markdown(result))
-    print(f"wrote {out / 'dm_overground.json'} and {out / 'dm_overground.md'}")
+    print(f"wrote {out / 'dm_overground.json'} and {out / 'dm_overground.md'}", file=log)
+    if args.json:
+        harness.print_json(result, indent=1, default=float)
 
 
 if __name__ == "__main__":

@@ -23,13 +23,15 @@ and tabulates per cycle, on the 101 points of the cycle file:
   implant pose): RMS of AP, IE, VV (and flexion), with and without the mean offset, at the same
   % of the cycle. The fluoroscopy is one cycle of another gait session.
 
-Writes ``OUT/dm_subject_model.json`` and ``OUT/dm_subject_model.md``. The instrumented
+Writes ``OUT/dm_subject_model.json`` (with the machine header under ``"machine"``) and
+``OUT/dm_subject_model.md`` and prints the tables; ``--json``: the progress on stderr and
+``dm_subject_model.json``'s object on stdout. The instrumented
 knee's first peaks (about 2.5–3.1 BW over og1–og9, og1 ≈ 2.8 BW) are from
 ``../shared/notes/knee-force.md``: the eTibia channels are not in the data. Run from the
 repository root::
 
     KNEETRIBO_DATA=../shared/data python benchmarks/validation/dm_subject_model.py --out OUT \\
-        [--trials og1 og3] [--presets volume-weighted-2] [--no-run]
+        [--trials og1 og3] [--presets volume-weighted-2] [--no-run] [--json]
 """
 
 from __future__ import annotations
@@ -44,6 +46,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the harness
+import harness  # noqa: E402
 
 TRIALS = ("og1", "og3", "og4", "og5", "og6", "og7", "og9")
 PRESETS = ("volume-weighted-2", "paper")
@@ -262,7 +267,11 @@ def main() -> None:
     ap.add_argument("--no-run", action="store_true", help="tabulate existing outputs")
     ap.add_argument("--tribo", action="store_true",
                     help="also stages 2-3 on every cycle (lateral/medial ratios)")
+    harness.add_json_flag(ap, help="progress on stderr; the result (one JSON object) on stdout")
     args = ap.parse_args()
+    log = sys.stderr if args.json else sys.stdout
+    if not args.json:
+        harness.print_header()
     trials = list(args.trials) + (["tmf_slow1"] if args.treadmill else [])
     result = {"mass_kg": MASS_KG, "bands": {"first_peak_bw": FIRST_PEAK_BW,
                                             "trough_ratio": TROUGH_RATIO,
@@ -276,7 +285,8 @@ def main() -> None:
             run = ({"returncode": 0} if args.no_run
                    else run_trial(trial, preset, out, extra))
             print(f"{preset} {trial}: exit {run['returncode']}"
-                  + (f", {run['wall_s']:.0f} s" if "wall_s" in run else ""), flush=True)
+                  + (f", {run['wall_s']:.0f} s" if "wall_s" in run else ""), file=log,
+                  flush=True)
             run["cycles"] = [analyse_cycle(nc, out, trial)
                              for nc in sorted(out.glob("*_cycle*.nc"))]
             if args.tribo:
@@ -284,9 +294,13 @@ def main() -> None:
                     c["tribo"] = tribo_ratios(Path(c["file"]))
             result["runs"][preset][trial] = run
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "dm_subject_model.json").write_text(json.dumps(result, indent=1, default=str))
+    (args.out / "dm_subject_model.json").write_text(
+        json.dumps(harness.with_header(result), indent=1, default=str))
     (args.out / "dm_subject_model.md").write_text(markdown(result))
-    print(markdown(result))
+    if args.json:
+        harness.print_json(result, indent=1, default=str)
+    else:
+        print(markdown(result))
 
 
 if __name__ == "__main__":

@@ -14,14 +14,17 @@ Run (about 2 min per trial on 2 cores, niced; the step cache makes reruns fast):
     KNEETRIBO_DATA=/path/to/data nice -n 10 python benchmarks/validation/grf_validation.py \
         --out out/grf_validation [--trials og1 og3] [--no-knee]
 
-Writes ``grf_validation.json``, ``grf_validation.md`` (the tables of docs/grf.md) and one
-figure per force component into ``--out``.
+Writes ``grf_validation.json`` (with the machine header under ``"machine"``),
+``grf_validation.md`` (the tables of docs/grf.md) and one figure per force component into
+``--out``, and prints the tables; ``--json``: the progress on stderr and
+``grf_validation.json``'s object on stdout.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -40,6 +43,9 @@ from kneetribo.msk.pipeline import (
     run_grf_prediction,
     run_msk,
 )
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the harness
+import harness  # noqa: E402
 
 TRIALS = ("og1", "og3", "og4", "og5", "og6", "og7", "og9")
 MASS_KG = 70.0
@@ -353,16 +359,22 @@ def main() -> None:
         help="also compare the GRF (no knee runs) on knee-healthy overground_17 (73.4 kg, "
         "static trial; a second subject and lab, no toe markers)",
     )
+    harness.add_json_flag(
+        parser, help="progress on stderr; the results (one JSON object) on stdout"
+    )
     args = parser.parse_args()
+    log = sys.stderr if args.json else sys.stdout
+    if not args.json:
+        harness.print_header()
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     cache = args.cache or out / "cache"
     results = []
     for trial in args.trials:
-        print(f"[grf_validation] {trial}", flush=True)
+        print(f"[grf_validation] {trial}", file=log, flush=True)
         results.append(compare_trial(trial, out, cache, knee=not args.no_knee))
     if args.knee_healthy:
-        print("[grf_validation] knee-healthy", flush=True)
+        print("[grf_validation] knee-healthy", file=log, flush=True)
         folder = data_root() / "knee-healthy"
         files = (
             folder / "overground_17.trc",
@@ -385,9 +397,12 @@ def main() -> None:
     (out / "grf_validation.md").write_text(tables)
     slim = [{k: v for k, v in r.items() if k != "curves"} for r in results]
     (out / "grf_validation.json").write_text(
-        json.dumps({"results": slim, "figures": figures}, indent=1)
+        json.dumps(harness.with_header({"results": slim, "figures": figures}), indent=1)
     )
-    print(tables)
+    if args.json:
+        harness.print_json({"results": slim, "figures": figures}, indent=1)
+    else:
+        print(tables)
 
 
 if __name__ == "__main__":
