@@ -1,10 +1,11 @@
 """A fair speed baseline for the steady EHL solve: a vectorised dense Newton at equal accuracy.
 
-Run ``python benchmarks/ehl_fair_baseline.py [--moes 26 1000] [--reference-nodes 401 801 1601]
-[--nodes 401 561 ...]`` (prints one JSON object; about 10 min, most of it the M = 1000
-baseline at 4601 and 5321 nodes).
+Run ``python benchmarks/speed/ehl_fair_baseline.py [--moes 26 1000]
+[--reference-nodes 401 801 1601] [--nodes 401 561 ...] [--json]`` (prints one JSON object, with
+or without ``--json``, the machine header under ``"machine"``; about 10 min, most of it the
+M = 1000 baseline at 4601 and 5321 nodes).
 
-``benchmarks/ehl.py`` times the package against the test oracle
+``benchmarks/speed/ehl.py`` times the package against the test oracle
 :mod:`kneetribo.solvers.ehl.reference` (a finite-difference Jacobian built column by column in
 Python loops), which is not a fair speed baseline. This script writes the straightforward
 solver a competent user would write for the same problem, and times both at equal or better
@@ -29,22 +30,25 @@ accuracy of the central film:
 
 The package solve is ``solve_steady(contact, w, u_m)`` with its defaults (graded grid of
 201 nodes on the adaptive domain). Errors are against the Richardson extrapolation of
-graded-grid solves at ``--reference-nodes`` (``benchmarks/ehl_accuracy.py``'s ``solve`` and
+graded-grid solves at ``--reference-nodes`` (``benchmarks/maps/ehl_accuracy.py``'s ``solve`` and
 ``richardson``). Correctness check: the baseline's converged central film agrees with the
 package's uniform-grid solve on the same grid (same nodes and domain) to < 0.1 %.
 
 All in one process, one BLAS thread; the ratio baseline/package is meaningful, absolute
-times are not. Results: docs/solver.md ("Fair baseline (benchmarks/ehl_fair_baseline.py)").
+times are not. Results: docs/solver.md ("Fair baseline (benchmarks/speed/ehl_fair_baseline.py)").
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the harness
+import harness  # noqa: E402
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -52,7 +56,8 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+# benchmarks/maps/ehl_accuracy.py: the reference solves and the Richardson limit
+sys.path.insert(0, str(harness.BENCHMARKS / "maps"))
 import ehl_accuracy  # noqa: E402
 
 R, E_REDUCED, ETA, SPEED = (
@@ -234,12 +239,8 @@ def package_solve(w: float, settings=None, repeats: int = 1):
     from kneetribo.solvers.ehl.steady import solve_steady
 
     contact = LineContact(R, E_REDUCED, ETA)
-    walls = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        sol = solve_steady(contact, w, SPEED, settings)
-        walls.append(time.perf_counter() - start)
-    return sol, min(walls)
+    timing = harness.best_of(repeats, lambda: solve_steady(contact, w, SPEED, settings))
+    return timing.result, timing.best_s
 
 
 def study(moes_load: float, reference_nodes: list[int], sweep: list[int]) -> dict:
@@ -348,12 +349,13 @@ def main(argv: list[str] | None = None) -> int:
         default=BASELINE_NODES,
         help="uniform node counts tried in turn until the package's accuracy is reached",
     )
+    harness.add_json_flag(parser, help="the same JSON object as the default output")
     args = parser.parse_args(argv)
     from kneetribo.physics import greenwood_tripp
 
     greenwood_tripp.f52(1.0)
     results = [study(m, args.reference_nodes, args.nodes) for m in args.moes]
-    print(json.dumps({"cases": results}, indent=1))
+    harness.print_json({"cases": results}, indent=1)
     ok = all(r.get("check_same_grid", {}).get("passed", False) for r in results)
     return 0 if ok else 1
 
