@@ -237,10 +237,13 @@ def run_subject_model_msk(
     models_cache_dir: str | os.PathLike | None = None,
     progress: Callable[[str], None] = _progress,
 ) -> SubjectModelResult:
-    """IK → ID → knee-and-muscle solve on ``model`` (DM.osim) for one trial.
+    """IK → ID → knee-and-muscle solve on ``model`` (DM.osim) for one trial; with
+    ``trial.static_trc``, on DM.osim scaled to that static trial
+    (:mod:`kneetribo.msk.knee.subject_scaling`).
 
-    ``models_cache_dir``: where the ``dmmodel`` step (the model copies and the passive sweep,
-    ~70 s, the same for every trial) is cached; default the step cache ``cache_dir``.
+    ``models_cache_dir``: where the ``dmscale`` and ``dmmodel`` steps (the model copies and
+    the passive sweep, ~30–70 s, the same for every trial of a subject) are cached; default
+    the step cache ``cache_dir``.
 
     Raises
     ------
@@ -248,11 +251,6 @@ def run_subject_model_msk(
         Missing files, plates not covering the cycles, no complete cycle, trial markers the
         model lacks, an unknown recruitment preset.
     """
-    from kneetribo.msk.knee.contact_step import load_contact_cycle
-    from kneetribo.msk.knee.subject_model import prepare_models
-    from kneetribo.msk.knee.subject_scaling import scale_subject_model
-    from kneetribo.msk.outputs import write_cycle_files
-
     settings = settings or MskSettings()
     model = Path(model)
     if not model.is_file():
@@ -268,8 +266,52 @@ def run_subject_model_msk(
     progress(f"{len(data.cycles)} {settings.side} cycle(s): "
              + ", ".join(f"{a:.3f}–{b:.3f} s" for a, b in data.cycles))
     seconds = {}
-    models_step_start = time.perf_counter()
+    start = time.perf_counter()
     models_cache = StepCache(models_cache_dir) if models_cache_dir else cache
+    solved_model, models = _trial_models(models_cache, trial, model, data, data_root, progress)
+    seconds["dmmodel"] = time.perf_counter() - start
+    marker_file = clean_markers(cache, trial.markers_trc, data.markers)
+    ik_model = _ik_model(cache, trial, models, data, marker_file, progress)
+    notes = []
+    ik = _inverse_kinematics(cache, trial, ik_model, marker_file, data, settings, progress,
+                             notes)
+    seconds["ik"] = ik.step.seconds
+    loads = prepare_loads(cache, plates, settings.grf_lowpass_hz)
+    dyn = dynamics_inputs(models.inverse_dynamics, ik, loads, data.window, settings)
+    inverse = run_inverse_dynamics(cache, dyn)
+    seconds["id"] = inverse.step.seconds
+    result = SubjectModelResult(subject=trial.markers_trc.stem, side=settings.side,
+                                mass_kg=trial.mass_kg, recruitment=settings.recruitment,
+                                cycles_s=[list(c) for c in data.cycles], cycle_files=[])
+    rms = ik.errors.column("marker_error_RMS")
+    result.marker_rms_m = {"mean": float(rms.mean()), "max": float(rms.max())}
+    id_table = inverse.step.folder / "id.sto"
+    for k, cycle in enumerate(data.cycles, start=1):
+        key = {**dyn.key, "id_table": id_table, "cycle": list(cycle),
+               "recruitment": settings.recruitment, "lowpass": settings.lowpass_hz,
+               "models": models.folder.name, "version": SOLVE_VERSION}
+        progress(f"knee-and-muscle solve, cycle {k} ({settings.recruitment})")
+        step = cache.run("kneemuscle", key, partial(
+            _solve_cycle_step, models=models, motion=ik.motion, id_table=id_table, cycle=cycle,
+            settings=settings, data_root=data_root, dm_path=solved_model, progress=progress))
+        seconds[f"kneemuscle_cycle{k}"] = step.seconds
+        _record_cycle(result, step, k, trial=trial, model=model, settings=settings,
+                      out_dir=out_dir)
+    result.step_seconds = seconds
+    result.notes = notes
+    path = out_dir / f"{trial.markers_trc.stem}_{settings.side}_summary.json"
+    result.summary_file = str(path)
+    atomic_write_text(path, json.dumps(result.__dict__, indent=1, default=str))
+    return result
+
+
+def _trial_models(models_cache: StepCache, trial: TrialInputs, model: Path, data, data_root,
+                  progress):
+    """The model solved (DM.osim, or DM.osim scaled to the trial's static trial) and its
+    loadable copies (the ``dmmodel`` step)."""
+    from kneetribo.msk.knee.subject_model import prepare_models
+    from kneetribo.msk.knee.subject_scaling import scale_subject_model
+
     solved_model = model
     if trial.static_trc is not None:
         # another subject: DM.osim scaled to the static trial, the implant at its own size
@@ -277,93 +319,83 @@ def run_subject_model_msk(
             models_cache, model, trial.static_trc, mass_kg=trial.mass_kg,
             height_m=trial.height_m, labels=list(data.markers.marker_names),
             progress=progress)
-    models = prepare_models(models_cache, solved_model, data_root, progress)
-    seconds["dmmodel"] = time.perf_counter() - models_step_start
-    marker_file = clean_markers(cache, trial.markers_trc, data.markers)
+    return solved_model, prepare_models(models_cache, solved_model, data_root, progress)
+
+
+def _ik_model(cache: StepCache, trial: TrialInputs, models, data, marker_file: Path,
+              progress) -> Path:
+    """The IK model with the trial's markers: placed on the static trial by the scaling, or
+    (DM, no static trial) re-placed on a mid-stance frame (the ``dmplace`` step)."""
     if trial.static_trc is not None:
-        ik_model = models.inverse_kinematics  # markers placed on the static trial
-    else:
-        placement = tuple(data.events["placement_cycle"])
-        placed = cache.run("dmplace", {"model": models.inverse_kinematics,
-                                       "trc": trial.markers_trc, "stance": list(placement)},
-                           partial(_place_markers, model=models.inverse_kinematics,
-                                   markers=data.markers, marker_file=marker_file,
-                                   stance=placement))
-        ik_model = placed.folder / "placed.osim"
-        progress(f"markers placed on the frame at {placed.info['placement_time_s']:.3f} s")
+        return models.inverse_kinematics
+    placement = tuple(data.events["placement_cycle"])
+    placed = cache.run("dmplace", {"model": models.inverse_kinematics,
+                                   "trc": trial.markers_trc, "stance": list(placement)},
+                       partial(_place_markers, model=models.inverse_kinematics,
+                               markers=data.markers, marker_file=marker_file,
+                               stance=placement))
+    progress(f"markers placed on the frame at {placed.info['placement_time_s']:.3f} s")
+    return placed.folder / "placed.osim"
+
+
+def _inverse_kinematics(cache: StepCache, trial: TrialInputs, ik_model: Path,
+                        marker_file: Path, data, settings: MskSettings, progress, notes: list):
+    """OpenSim IK on the markers the model carries (with a static trial: no arms, no markers
+    that moved on their body, as the Rajagopal route); once more at a looser accuracy when
+    the coupled model does not assemble. Appends what it left out to ``notes``."""
     static = None
-    if trial.static_trc is not None:  # the static route's choice: no arms, no moved markers
+    if trial.static_trc is not None:
         from kneetribo.io.trc import read_trc
+
         static = read_trc(trial.static_trc)
     tracked = tracked_markers(ot.model_markers(ik_model), data.markers, static, settings)
-    notes = list(tracked.notes)
+    notes.extend(tracked.notes)
+    run = partial(run_inverse_kinematics, cache, model=ik_model, marker_file=marker_file,
+                  window=data.window, tracked=tracked.names)
     try:
-        ik = run_inverse_kinematics(cache, model=ik_model, marker_file=marker_file,
-                                    window=data.window, tracked=tracked.names,
-                                    settings=settings)
+        ik = run(settings=settings)
     except ot.OpenSimToolError as exc:
         # the spline couplers cannot always be assembled to the tight constraint tolerance
         # that IK derives from its accuracy (DM og9: 1.5e-6 reached, 1e-6 required)
-        looser = replace(settings, ik_accuracy=IK_RETRY_ACCURACY)
         note = (f"IK failed at accuracy {settings.ik_accuracy:g} ({str(exc)[:120]}…); "
                 f"solved again at {IK_RETRY_ACCURACY:g}")
         progress(note)
         notes.append(note)
-        ik = run_inverse_kinematics(cache, model=ik_model, marker_file=marker_file,
-                                    window=data.window, tracked=tracked.names,
-                                    settings=looser)
-    seconds["ik"] = ik.step.seconds
+        ik = run(settings=replace(settings, ik_accuracy=IK_RETRY_ACCURACY))
     progress(f"ik: {ik.step.seconds:.1f} s{' (cached)' if ik.step.hit else ''}")
-    loads = prepare_loads(cache, plates, settings.grf_lowpass_hz)
-    dyn = dynamics_inputs(models.inverse_dynamics, ik, loads, data.window, settings)
-    inverse = run_inverse_dynamics(cache, dyn)
-    seconds["id"] = inverse.step.seconds
+    return ik
+
+
+def _record_cycle(result: SubjectModelResult, step, k: int, *, trial: TrialInputs,
+                  model: Path, settings: MskSettings, out_dir: Path) -> None:
+    """Write cycle ``k``'s files from its ``kneemuscle`` step and add its peaks and frame
+    counts to ``result``."""
+    from kneetribo.msk.knee.contact_step import load_contact_cycle
+    from kneetribo.msk.outputs import write_cycle_files
+
     bw = gc.body_weight_n(trial.mass_kg)
-    stem_name = f"{trial.markers_trc.stem}_{settings.side}"
-    result = SubjectModelResult(subject=trial.markers_trc.stem, side=settings.side,
-                                mass_kg=trial.mass_kg, recruitment=settings.recruitment,
-                                cycles_s=[list(c) for c in data.cycles], cycle_files=[])
-    rms = ik.errors.column("marker_error_RMS")
-    result.marker_rms_m = {"mean": float(rms.mean()), "max": float(rms.max())}
-    for k, cycle in enumerate(data.cycles, start=1):
-        key = {**dyn.key, "id_table": inverse.step.folder / "id.sto", "cycle": list(cycle),
-               "recruitment": settings.recruitment, "lowpass": settings.lowpass_hz,
-               "models": models.folder.name, "version": SOLVE_VERSION}
-        progress(f"knee-and-muscle solve, cycle {k} ({settings.recruitment})")
-        step = cache.run("kneemuscle", key, partial(
-            _solve_cycle_step, models=models, motion=ik.motion,
-            id_table=inverse.step.folder / "id.sto", cycle=cycle, settings=settings,
-            data_root=data_root, dm_path=solved_model, progress=progress))
-        seconds[f"kneemuscle_cycle{k}"] = step.seconds
-        split = load_contact_cycle(step.folder / "contact.npz")
-        with np.load(step.folder / "frames.npz") as f:
-            frames = dict(f)
-        variables = _cycle_variables(split, frames, settings, bw)
-        summary = step.info or {}
-        attrs = {"side": settings.side, "mass_kg": trial.mass_kg, "cycle": k,
-                 "subject": result.subject, "knee_split": "contact",
-                 "knee_model": "subject-model", "model": str(model),
-                 "scaled_to_static": str(trial.static_trc or ""),
-                 "recruitment": settings.recruitment,
-                 "contact_frames_converged": int(np.sum(split.converged)),
-                 "contact_failed_frames": json.dumps(summary.get("failed", []))}
-        percent = np.linspace(0.0, 100.0, len(split.time_s))
-        files = write_cycle_files(out_dir / f"{stem_name}_cycle{k}", variables, percent, attrs)
-        result.cycle_files.append(files[0])
-        total = split.force_magnitude_N("medial") + split.force_magnitude_N("lateral")
-        peaks = gc.stance_peaks(percent, total / bw)
-        result.peaks.append(_peak_summary(peaks, split))
-        result.frames.append({"frames": len(split.time_s),
-                              "converged": int(np.sum(split.converged)),
-                              "failed": summary.get("failed", []),
-                              "work": summary.get("work", {}),
-                              "iterations": summary.get("iterations")})
-    result.step_seconds = seconds
-    result.notes = notes
-    path = out_dir / f"{stem_name}_summary.json"
-    result.summary_file = str(path)
-    atomic_write_text(path, json.dumps(result.__dict__, indent=1, default=str))
-    return result
+    split = load_contact_cycle(step.folder / "contact.npz")
+    with np.load(step.folder / "frames.npz") as f:
+        frames = dict(f)
+    variables = _cycle_variables(split, frames, settings, bw)
+    summary = step.info or {}
+    attrs = {"side": settings.side, "mass_kg": trial.mass_kg, "cycle": k,
+             "subject": result.subject, "knee_split": "contact",
+             "knee_model": "subject-model", "model": str(model),
+             "scaled_to_static": str(trial.static_trc or ""),
+             "recruitment": settings.recruitment,
+             "contact_frames_converged": int(np.sum(split.converged)),
+             "contact_failed_frames": json.dumps(summary.get("failed", []))}
+    percent = np.linspace(0.0, 100.0, len(split.time_s))
+    stem = out_dir / f"{trial.markers_trc.stem}_{settings.side}_cycle{k}"
+    result.cycle_files.append(write_cycle_files(stem, variables, percent, attrs)[0])
+    total = split.force_magnitude_N("medial") + split.force_magnitude_N("lateral")
+    result.peaks.append(_peak_summary(gc.stance_peaks(percent, total / bw), split))
+    result.frames.append({"frames": len(split.time_s),
+                          "converged": int(np.sum(split.converged)),
+                          "failed": summary.get("failed", []),
+                          "work": summary.get("work", {}),
+                          "iterations": summary.get("iterations")})
 
 
 def _peak_summary(peaks, split) -> dict:
