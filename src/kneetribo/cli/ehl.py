@@ -365,45 +365,49 @@ def transient(
     """
     from kneetribo.examples import gait_like_cycle
     from kneetribo.io.contact_inputs import read_compartment_cycle
-    from kneetribo.io.results import tribo_result_dataset, write_netcdf_atomic
+    from kneetribo.io.results import write_netcdf_atomic
     from kneetribo.plotting.ehl import plot_transient
 
     given = pop_chain_values(kwargs, _TRANSIENT_FLAGS)
     study_file, compartment = kwargs.pop("study_file"), kwargs.pop("compartment")
     if (input_csv is None) == (example is None):
         raise InputError("give either INPUT.csv or --example gait (not both, not neither)")
-    for name, value in (
-        ("--contact-length", contact_length),
-        ("--femur-radius", femur_radius),
-        ("--radius", radius_m),
-        ("--reduced-modulus", reduced_modulus),
-        ("--initial-separation", initial_separation),
-        ("--domain-half-width", domain_half_width),
-    ):
-        _positive(name, value)
+    _all_positive({"--contact-length": contact_length, "--femur-radius": femur_radius,
+                   "--radius": radius_m, "--reduced-modulus": reduced_modulus,
+                   "--initial-separation": initial_separation,
+                   "--domain-half-width": domain_half_width})
     study = load_chain_study(study_file, given)
-    stage, implant = _compartment_stage(
-        study,
-        compartment,
-        femur_radius,
-        tibia_radius,
-        radius_m=radius_m,
-        reduced_modulus_Pa=reduced_modulus,
-        **_elastic_model(elasticity, layer_thickness),
-    )
-    stage = _with_start_and_domain(stage, initial_separation, domain_half_width)
-    # the flags override the study's solver settings only where given
-    changes = {"grid": grid} if grid is not None else {}
-    if cavitation is not None:
-        changes["cavitation"] = cavitation
-    if changes:
-        from dataclasses import replace
-
-        stage = replace(stage, solver=replace(stage.solver, **changes))
+    stage, implant = _transient_stage(
+        study, compartment, femur_radius, tibia_radius, radius_m=radius_m,
+        reduced_modulus=reduced_modulus, initial_separation=initial_separation,
+        domain_half_width=domain_half_width, elasticity=elasticity,
+        layer_thickness=layer_thickness, cavitation=cavitation, grid=grid)
     if contact_length is None:
         contact_length = implant.contact_length_m(compartment)
     cycle = gait_like_cycle() if example else read_compartment_cycle(input_csv)
     floor_N = study.config.solver.minimum_load_N
+    cycle, lift_off_fraction = _floored(cycle, floor_N)
+    result = _run_with_bar(stage, cycle, contact_length, progress)
+    sol = result.solution
+    dataset = _transient_dataset(result, stage, study, compartment, floor_N, lift_off_fraction,
+                                 "example:gait" if example else str(input_csv))
+    nc_path = write_netcdf_atomic(dataset, out)
+    png_path = plot_transient(result, Path(out).with_suffix(".png"),
+                              title=f"kneetribo ehl transient — {dataset.attrs['input']}")
+    _echo_transient(result, stage)
+    click.echo(f"wrote {nc_path} and {png_path}")
+    if not sol.completed:  # a stopped run: its steps are written, the status says why
+        click.echo(f"kneetribo: {sol.message} (the steps computed so far are saved)", err=True)
+        sys.exit(1)
+
+
+def _all_positive(values: dict) -> None:
+    for name, value in values.items():
+        _positive(name, value)
+
+
+def _floored(cycle, floor_N: float):
+    """The cycle at the load floor, with a note when samples were below it (lift-off)."""
     cycle, lift_off_fraction = cycle.with_load_floor(floor_N)
     if lift_off_fraction > 0:
         click.echo(
@@ -411,7 +415,12 @@ def transient(
             f"{floor_N:g} N load floor (lift-off) and run at it (--minimum-load)",
             err=True,
         )
+    return cycle, lift_off_fraction
 
+
+def _run_with_bar(stage, cycle, contact_length: float, progress: bool):
+    """The stage's run with a progress bar; a run that computed no step ends the command
+    (exit 1, nothing written)."""
     bar = _progress_bar(progress)
     try:
         result = stage.run(cycle, contact_length, progress=bar.update_to)
@@ -419,30 +428,51 @@ def transient(
         bar.close()
     sol = result.solution
     if not sol.completed and len(sol.time_s) < 2:
-        # nothing computed beyond the start: a one-line message, no file
         click.echo(f"kneetribo: {sol.message} (no time step computed, nothing written)", err=True)
         sys.exit(1)
+    return result
+
+
+def _transient_stage(study, compartment, femur_radius, tibia_radius, *, radius_m,
+                     reduced_modulus, initial_separation, domain_half_width, elasticity,
+                     layer_thickness, cavitation, grid):
+    """The compartment's stage from the study and the flags (which override the study's
+    solver settings only where given), and the implant."""
+    from dataclasses import replace
+
+    stage, implant = _compartment_stage(
+        study, compartment, femur_radius, tibia_radius, radius_m=radius_m,
+        reduced_modulus_Pa=reduced_modulus, **_elastic_model(elasticity, layer_thickness))
+    stage = _with_start_and_domain(stage, initial_separation, domain_half_width)
+    changes = {"grid": grid} if grid is not None else {}
+    if cavitation is not None:
+        changes["cavitation"] = cavitation
+    if changes:
+        stage = replace(stage, solver=replace(stage.solver, **changes))
+    return stage, implant
+
+
+def _transient_dataset(result, stage, study, compartment, floor_N, lift_off_fraction, source):
+    """The run's dataset with what it ran on in the attributes."""
+    from kneetribo.io.results import tribo_result_dataset
+
+    sol = result.solution
     dataset = tribo_result_dataset(result)
-    dataset.attrs["input"] = "example:gait" if example else str(input_csv)
-    dataset.attrs["study"] = study.where
-    dataset.attrs["compartment"] = compartment
-    dataset.attrs["lift_off_fraction"] = lift_off_fraction
-    dataset.attrs["minimum_load_N"] = floor_N
-    dataset.attrs["status"] = sol.status
-    dataset.attrs["initial_separation_m"] = (
-        "none" if stage.initial_separation_m is None else stage.initial_separation_m
-    )
-    dataset.attrs["start_note"] = sol.start_note
-    dataset.attrs["elasticity"] = stage.elasticity
-    dataset.attrs["layer_thickness_m"] = (
-        "none" if stage.layer_thickness_m is None else stage.layer_thickness_m
-    )
-    nc_path = write_netcdf_atomic(dataset, out)
-    png_path = plot_transient(
-        result,
-        Path(out).with_suffix(".png"),
-        title=f"kneetribo ehl transient — {dataset.attrs['input']}",
-    )
+    dataset.attrs.update({
+        "input": source, "study": study.where, "compartment": compartment,
+        "lift_off_fraction": lift_off_fraction, "minimum_load_N": floor_N,
+        "status": sol.status,
+        "initial_separation_m": ("none" if stage.initial_separation_m is None
+                                 else stage.initial_separation_m),
+        "start_note": sol.start_note, "elasticity": stage.elasticity,
+        "layer_thickness_m": ("none" if stage.layer_thickness_m is None
+                              else stage.layer_thickness_m)})
+    return dataset
+
+
+def _echo_transient(result, stage) -> None:
+    """The run's headline numbers on the terminal."""
+    sol = result.solution
     s = sol.summary
     click.echo(
         f"{len(sol.time_s)} steps ({sol.rejected_steps} retried) over "
@@ -464,10 +494,6 @@ def transient(
     )
     if sol.start_note:
         click.echo(f"note: {sol.start_note}")
-    click.echo(f"wrote {nc_path} and {png_path}")
-    if not sol.completed:  # a stopped run: its steps are written, the status says why
-        click.echo(f"kneetribo: {sol.message} (the steps computed so far are saved)", err=True)
-        sys.exit(1)
 
 
 def _with_start_and_domain(stage, initial_separation, domain_half_width):
