@@ -28,11 +28,8 @@ from click.testing import CliRunner
 
 from kneetribo.cli.main import cli
 from kneetribo.io.kinematics import read_knee_kinematics
-from kneetribo.stages.implant import (
-    ImplantGeometry,
-    compute_contact_velocities,
-    measure_stl,
-)
+from kneetribo.stages.implant import ImplantGeometry, measure_stl
+from kneetribo.stages.implant_velocities import compute_contact_velocities
 
 CYCLE_S = 1.2  # DM's gait cycle at 120 Hz is ≈ 1.2 s (notes/findings.md)
 

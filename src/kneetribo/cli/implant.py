@@ -182,8 +182,8 @@ def velocities(
     """
     from kneetribo.io.kinematics import read_knee_kinematics
     from kneetribo.plotting.implant import plot_velocities
-    from kneetribo.stages.implant import (
-        ImplantGeometry,
+    from kneetribo.stages.implant import ImplantGeometry
+    from kneetribo.stages.implant_velocities import (
         compute_contact_velocities,
         velocity_summary,
         write_velocities_csv,

@@ -11,8 +11,8 @@ import pytest
 from kneetribo.errors import InputError
 from kneetribo.io.kinematics import KneeKinematics
 from kneetribo.parameters import MARIAN2023
-from kneetribo.stages.implant import (
-    ImplantGeometry,
+from kneetribo.stages.implant import ImplantGeometry
+from kneetribo.stages.implant_velocities import (
     compute_contact_velocities,
     velocity_columns,
     write_velocities_csv,
