@@ -78,10 +78,7 @@ def tribo_result_dataset(result):
     stage = result.stage
     attrs = {
         "title": "kneetribo transient mixed-EHL line contact",
-        "kneetribo_version": __version__,
-        "completed": int(sol.completed),
-        "message": sol.message,
-        "contact_length_m": length,
+        **run_attributes(result),
         "equivalent_radius_m": sol.contact.radius_m,
         "reduced_modulus_Pa": sol.contact.reduced_modulus_Pa,
         "viscosity_Pa_s": sol.contact.viscosity_Pa_s,
@@ -89,9 +86,6 @@ def tribo_result_dataset(result):
         "asperity_set": stage.asperity_set_name if sol.contact.rough else "none",
         "asperity_source": sol.contact.asperity.source if sol.contact.rough else "",
         "solid_friction_coefficient": stage.solid_friction_coefficient,
-        "solid_friction_impulse_N_s": result.solid_friction_impulse_N_s,
-        "solid_friction_energy_J": result.solid_friction_energy_J,
-        "rejected_steps": sol.rejected_steps,
         "reference_half_width_m": sol.scales.half_width_m,
         "reference_pressure_Pa": sol.scales.pressure_Pa,
     }
@@ -100,6 +94,22 @@ def tribo_result_dataset(result):
             attrs[prefix + key] = "none" if value is None else value
     attrs = {k: (int(v) if isinstance(v, bool) else v) for k, v in attrs.items()}
     return xr.Dataset(data_vars=data, coords=coords, attrs=attrs)
+
+
+def run_attributes(result) -> dict:
+    """What every file of one tribo run carries, whoever writes it (``kneetribo ehl
+    transient``, a study's task file): the code version, the run's status and its headline
+    numbers [SI]."""
+    sol = result.solution
+    return {
+        "kneetribo_version": __version__,
+        "completed": int(sol.completed),
+        "message": sol.message,
+        "contact_length_m": result.contact_length_m,
+        "solid_friction_impulse_N_s": result.solid_friction_impulse_N_s,
+        "solid_friction_energy_J": result.solid_friction_energy_J,
+        "rejected_steps": sol.rejected_steps,
+    }
 
 
 def read_netcdf_attributes(path: str | Path) -> dict:

@@ -385,7 +385,7 @@ def execute_tribo_task(task: TriboTask) -> dict:
     import xarray as xr
 
     from kneetribo.io.cycle_files import read_loads_csv, read_stage1_cycle
-    from kneetribo.io.results import write_netcdf_atomic
+    from kneetribo.io.results import run_attributes, write_netcdf_atomic
     from kneetribo.pipeline import cycle_percent_summary
 
     task.key.check_code()
@@ -437,21 +437,15 @@ def execute_tribo_task(task: TriboTask) -> dict:
             "compartment": task.compartment,
             "source": task.source_path,
             "cycle_duration_s": t1 - t0,
-            "completed": int(sol.completed),
-            "message": sol.message,
-            "solid_friction_impulse_N_s": result.solid_friction_impulse_N_s,
-            "solid_friction_energy_J": result.solid_friction_energy_J,
-            "contact_length_m": result.contact_length_m,
+            **run_attributes(result),
             "lift_off_fraction": inputs.lift_off_fraction.get(task.compartment, 0.0),
             "knee_split": inputs.knee_split,
             "time_steps": len(sol.time_s),
-            "rejected_steps": sol.rejected_steps,
             # the grid the run used: "auto" resolved, the nodes after a refinement on a stall
             "solver_grid": sol.settings.grid,
             "solver_nodes": sol.settings.nodes,
             "solver_kernels": sol.settings.kernels,  # "auto" resolved: numba or numpy
             "wall_time_s": time.perf_counter() - start,
-            "kneetribo_version": __version__,
             "chain": json.dumps(_chain_description(chain), sort_keys=True, default=str),
             "cache_json": json.dumps(task.cache, sort_keys=True),
             **wear_attrs,
