@@ -174,7 +174,7 @@ def main() -> None:
         for p in found[:1]:
             with xr.open_dataset(p) as ds:
                 chain_json = json.loads(ds.attrs["chain"])
-        from kneetribo.pipeline import KneeTriboChain
+        from kneetribo.chain import KneeTriboChain
 
         tribo, floor, cutoff = TriboContactStage(), 20.0, 6.0
         if chain_json is not None:  # the study's own chain of this cycle's tribo tasks

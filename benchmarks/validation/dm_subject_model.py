@@ -163,8 +163,8 @@ def tribo_ratios(nc: Path) -> dict:
     materials, lubricant, roughness; DM's implant from its STLs): per compartment the
     largest total pressure and the solid-friction impulse, and the lateral/medial ratios the
     paper's conclusions rest on (pressure, friction: 0.70-0.75 in the paper)."""
+    from kneetribo.chain import KneeTriboChain
     from kneetribo.io.cycle_files import read_stage1_cycle
-    from kneetribo.pipeline import KneeTriboChain
     from kneetribo.stages.implant import ImplantGeometry
 
     implant = data_root() / "grand-challenge-dm" / "implant"

@@ -70,7 +70,7 @@ MSK_MODULES = (
 #: Code of stages 2 and 3 (a study's tribo tasks, the sensitivity cases): the chain, its
 #: stages, the physics and the solvers, the loads-CSV reader and the result writer.
 TRIBO_MODULES = (
-    "kneetribo.pipeline",
+    "kneetribo.chain",
     "kneetribo.stages",
     "kneetribo.physics",
     "kneetribo.solvers",

@@ -84,8 +84,8 @@ def test_code_version_follows_the_named_modules_only(monkeypatch, tmp_path):
 def test_package_digest_covers_every_source_file():
     files = cache.module_files("kneetribo.solvers")
     assert {p.name for p in files} >= {"__init__.py", "steady.py", "transient.py"}
-    assert cache.module_files("kneetribo.pipeline")[0].name == "pipeline.py"
-    assert cache.code_version(["kneetribo.pipeline"])["kneetribo_version"]
+    assert cache.module_files("kneetribo.chain")[0].name == "chain.py"
+    assert cache.code_version(["kneetribo.chain"])["kneetribo_version"]
 
 
 # ------------------------------------------------------------------ entries

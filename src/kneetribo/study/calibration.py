@@ -98,7 +98,7 @@ def calibrate_asperities(
 
     Parameters
     ----------
-    chain : kneetribo.pipeline.KneeTriboChain
+    chain : kneetribo.chain.KneeTriboChain
         Implant, materials, lubricant, roughness and solver settings (its asperity set is
         replaced by each trial set).
     inputs : kneetribo.cycles.CompartmentInputs

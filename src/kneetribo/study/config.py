@@ -325,8 +325,8 @@ class Study:
         )
 
     def chain(self, side: str | None = None, implant=None):
-        """The :class:`~kneetribo.pipeline.KneeTriboChain` of this study for a knee side."""
-        from kneetribo.pipeline import KneeTriboChain
+        """The :class:`~kneetribo.chain.KneeTriboChain` of this study for a knee side."""
+        from kneetribo.chain import KneeTriboChain
 
         c = self.config
         side = side or self.side

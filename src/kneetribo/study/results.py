@@ -20,7 +20,7 @@ from kneetribo.study.tasks import PERCENT
 from kneetribo.variables import attrs as variable_attrs
 
 #: Per-percent variables of a tribo task file (the keys of
-#: :func:`kneetribo.pipeline.cycle_percent_summary`), named as in :mod:`kneetribo.variables`.
+#: :func:`kneetribo.chain.cycle_percent_summary`), named as in :mod:`kneetribo.variables`.
 CURVES = (
     "contact_load_N",
     "femur_velocity_m_per_s",

@@ -122,7 +122,7 @@ class TriboTask(_KeyedTask):
     source_kind : {"knee_reaction", "compartment_loads"}
     source_path : str
         The cycle's stage-1 NetCDF file or bring-your-own-loads CSV.
-    chain : kneetribo.pipeline.KneeTriboChain
+    chain : kneetribo.chain.KneeTriboChain
         Picklable frozen dataclass with every parameter of stages 2 and 3.
     result_path : str
     cache : dict
@@ -384,9 +384,9 @@ def execute_tribo_task(task: TriboTask) -> dict:
     """
     import xarray as xr
 
+    from kneetribo.chain import cycle_percent_summary
     from kneetribo.io.cycle_files import read_loads_csv, read_stage1_cycle
     from kneetribo.io.results import run_attributes, write_netcdf_atomic
-    from kneetribo.pipeline import cycle_percent_summary
 
     task.key.check_code()
     state, stored = _stored_result(task)

@@ -6,11 +6,11 @@ import json
 
 import pytest
 
+from kneetribo.chain import KneeTriboChain
 from kneetribo.cycles import CompartmentInputs
 from kneetribo.errors import InputError
 from kneetribo.examples import gait_like_cycle
 from kneetribo.physics.greenwood_tripp import AsperityParameters
-from kneetribo.pipeline import KneeTriboChain
 from kneetribo.solvers.ehl.contact import SolverSettings, TimeSettings
 from kneetribo.stages.implant import ImplantGeometry
 from kneetribo.stages.tribo import TriboContactStage

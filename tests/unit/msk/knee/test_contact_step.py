@@ -11,6 +11,7 @@ import pytest
 import xarray as xr
 from pydantic import ValidationError
 
+from kneetribo.chain import KneeTriboChain
 from kneetribo.cycles import POSE_KEYS
 from kneetribo.errors import InputError
 from kneetribo.io.cycle_files import read_stage1_cycle
@@ -23,7 +24,6 @@ from kneetribo.msk.knee.contact_step import (
     load_contact_cycle,
 )
 from kneetribo.msk.settings import MskSettings
-from kneetribo.pipeline import KneeTriboChain
 from kneetribo.stages.implant import CompartmentGeometry, ImplantGeometry
 from kneetribo.study.config_models import MskConfig
 from kneetribo.variables import VARIABLES

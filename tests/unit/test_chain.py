@@ -1,4 +1,4 @@
-"""The multiscale chain (kneetribo.pipeline): stage 2 against closed forms, I/O, stage 3."""
+"""The multiscale chain (kneetribo.chain): stage 2 against closed forms, I/O, stage 3."""
 
 from __future__ import annotations
 
@@ -7,14 +7,14 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from kneetribo.chain import (
+    KneeTriboChain,
+    cycle_percent_summary,
+)
 from kneetribo.cycles import POSE_KEYS, CompartmentInputs, KneeReactionCycle
 from kneetribo.errors import InputError
 from kneetribo.examples import gait_like_cycle
 from kneetribo.io.cycle_files import read_loads_csv, write_loads_csv
-from kneetribo.pipeline import (
-    KneeTriboChain,
-    cycle_percent_summary,
-)
 from kneetribo.solvers.ehl.contact import SolverSettings, TimeSettings
 from kneetribo.stages.implant import CompartmentGeometry, ImplantGeometry
 from kneetribo.stages.tribo import TriboContactStage
