@@ -32,6 +32,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
+from kneetribo.physics import dry_line_contact as dry  # noqa: E402
 from kneetribo.physics import hertz, materials  # noqa: E402
 from kneetribo.physics import layer_elasticity as le  # noqa: E402
 from kneetribo.physics.elasticity import line_contact_influence_matrix  # noqa: E402
@@ -99,12 +100,12 @@ def knee_dry_contact(nodes: int = 801, half_domain: float = 1.6) -> list[dict]:
                     ),
                 ),
             ):
-                p, _ = le.dry_line_contact(matrix, x)
+                p, _ = dry.dry_line_contact(matrix, x)
                 row[label] = {
                     "peak_over_hertz": float(p.max()),
-                    "half_width_over_hertz": le.contact_half_width(x, p),
+                    "half_width_over_hertz": dry.contact_half_width(x, p),
                     "peak_MPa": float(p.max()) * hz.max_pressure_Pa / 1e6,
-                    "half_width_mm": le.contact_half_width(x, p) * hz.half_width_m * 1e3,
+                    "half_width_mm": dry.contact_half_width(x, p) * hz.half_width_m * 1e3,
                 }
             rows.append(row)
     return rows

@@ -9,6 +9,7 @@ import pytest
 from scipy import integrate, special
 
 from kneetribo.physics import layer_elasticity
+from kneetribo.physics.dry_line_contact import contact_half_width, dry_line_contact
 from kneetribo.physics.elasticity import (
     line_contact_influence_coefficients,
     line_contact_influence_matrix,
@@ -20,9 +21,7 @@ from kneetribo.physics.layer_elasticity import (
     bonded_layer_influence_coefficients,
     bonded_layer_influence_matrix,
     bonded_layer_nonuniform_influence_matrix,
-    contact_half_width,
     counterface_compliance_share,
-    dry_line_contact,
     thin_layer_coefficients,
 )
 
