@@ -63,7 +63,7 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
 
     from kneetribo.io.cycle_files import read_stage1_cycle
-    from kneetribo.msk.knee.contact_paths import contact_compartment_inputs
+    from kneetribo.msk.knee.contact_paths import reaction_with_contact
     from kneetribo.msk.knee.contact_split import (
         ReactionFrameMap,
         fluoroscopy_comparison,
@@ -196,9 +196,9 @@ def main() -> None:
         t0 = time.perf_counter()
         runs["free_body"] = chain.run_cycle(reaction)
         runs["contact_kinematic_u"] = chain.run_cycle(
-            contact_compartment_inputs(chain, reaction, result, velocities="kinematic"))
-        runs["contact_contact_u"] = chain.run_cycle(
-            contact_compartment_inputs(chain, reaction, result, velocities="contact"))
+            reaction_with_contact(reaction, result, velocities=False))
+        runs["contact_contact_u"] = chain.run_cycle(reaction_with_contact(
+            reaction, result, cutoff_hz=chain.kinematics_cutoff_hz))
         tribo_out = {"time_s": time.perf_counter() - t0}
         for name, run in runs.items():
             r = {}

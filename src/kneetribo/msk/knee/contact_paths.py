@@ -1,11 +1,12 @@
-"""Stage 2 from a solved contact cycle: surface velocities from the centre-of-pressure paths
-and the per-compartment inputs of the lubrication chain.
+"""A solved contact cycle as stage 1's output: surface velocities from the centre-of-pressure
+paths, and the reaction carrying the contact split.
 
 The contact cycle is :class:`~kneetribo.msk.knee.contact_split.ContactSplitCycle` (DM's implant
 knee under a stage-1 reaction, :func:`~kneetribo.msk.knee.contact_split.solve_contact_cycle`).
 :func:`contact_velocities` differentiates each compartment's CoP path over the insert and
-over the femoral component; :func:`contact_compartment_inputs` pairs those velocities (or the
-chain's kinematic ones) with the compartment loads from the contact.
+over the femoral component; :func:`reaction_with_contact` puts the contact forces (and those
+velocities) on the reaction, so that stage 2 (:mod:`kneetribo.chain`) alone turns it into
+the compartments' inputs.
 """
 
 from __future__ import annotations
@@ -71,39 +72,27 @@ def contact_velocities(result: ContactSplitCycle, cutoff_hz: float | None = 6.0)
     return out
 
 
-def contact_compartment_inputs(chain, reaction, result: ContactSplitCycle, *,
-                               velocities: str = "contact"):
-    """Stage-2 :class:`~kneetribo.cycles.CompartmentInputs` with the loads from the contact.
+def reaction_with_contact(reaction, result: ContactSplitCycle, *, velocities: bool = True,
+                          cutoff_hz: float | None = 6.0):
+    """``reaction`` (a :class:`~kneetribo.cycles.KneeReactionCycle`) carrying the contact
+    split ``result`` — as stage 1 writes it on the force-dependent knee — so that stage 2
+    (:meth:`kneetribo.chain.KneeTriboChain.compartment_inputs`) takes each compartment's load
+    as ``|F|`` of its contact force and, with ``velocities``, the CoP-path surface velocities
+    (:func:`contact_velocities`, low-passed at ``cutoff_hz``) instead of the kinematic ones.
 
-    Loads: ``|F|`` of each compartment's contact force (all frames of the cycle must have
-    been solved; non-converged frames are used as solved — check
-    :meth:`ContactSplitCycle.failed_frames`). Velocities: ``"contact"`` from the CoP paths
-    (:func:`contact_velocities`, filtered at the chain's ``kinematics_cutoff_hz``) or
-    ``"kinematic"``, the chain's own ones from the knee pose and the condyle radii. Loads
-    below the chain's floor are raised to it and counted in ``lift_off_fraction``.
+    Raises
+    ------
+    InputError
+        If ``result`` does not cover every frame of the cycle, in order.
     """
-    from kneetribo.cycles import CompartmentCycle, CompartmentInputs
+    from dataclasses import replace
 
     if len(result.frames) != len(reaction.time_s) or np.any(
             result.frames != np.arange(len(reaction.time_s))):
         raise InputError("the contact result must cover every frame of the cycle, in order")
-    if velocities == "kinematic":
-        kin = chain.compartment_inputs(reaction)
-        vel = {c: (kin.compartment(c).u_fem_m_per_s, kin.compartment(c).u_tib_m_per_s)
-               for c in COMPARTMENTS}
-    elif velocities == "contact":
-        vel = contact_velocities(result, chain.kinematics_cutoff_hz)
-    else:
-        raise InputError(f"velocities must be 'contact' or 'kinematic', not {velocities!r}")
-    cycles, lifted = {}, {}
-    total = np.zeros(len(result.time_s))
-    for c in COMPARTMENTS:
-        load = result.force_magnitude_N(c)
-        total = total + load
-        cycles[c], lifted[c] = CompartmentCycle(
-            result.time_s, load, np.asarray(vel[c][0], dtype=float),
-            np.asarray(vel[c][1], dtype=float)).with_load_floor(chain.minimum_load_N)
-    return CompartmentInputs(medial=cycles["medial"], lateral=cycles["lateral"],
-                             knee_force_total_N=total, body_mass_kg=reaction.body_mass_kg,
-                             lift_off_fraction=lifted,
-                             source=f"{result.source} (contact split, {velocities} velocities)")
+    extra = {}
+    if velocities:
+        vel = contact_velocities(result, cutoff_hz)
+        extra["contact_velocity_m_per_s"] = {c: np.column_stack(vel[c]) for c in COMPARTMENTS}
+    return replace(reaction, contact_force_N={c: result.force_N[c] for c in COMPARTMENTS},
+                   contact_converged=np.asarray(result.converged, dtype=bool), **extra)

@@ -91,3 +91,37 @@ def test_a_lifted_off_frame_leaves_the_velocities_finite_and_rolling_elsewhere()
     assert all(np.all(np.isfinite(v)) for v in b)
     np.testing.assert_allclose(b[1], a[1], atol=1e-3)
     np.testing.assert_allclose(b[0], a[0], atol=1e-3)
+
+
+def test_the_reaction_with_its_contact_split_goes_through_stage_2_of_the_chain():
+    """Stage 2 (the chain) takes each compartment's load as |F| of its contact force (floored)
+    and the CoP-path velocities; a result missing frames is refused."""
+    from kneetribo.chain import KneeTriboChain
+    from kneetribo.cycles import POSE_KEYS, KneeReactionCycle
+    from kneetribo.errors import InputError
+    from kneetribo.msk.knee.contact_paths import reaction_with_contact
+    from kneetribo.stages.implant import ImplantGeometry
+
+    n = 101
+    t = np.linspace(0.0, 1.0, n)
+    theta = 0.3 * np.sin(2 * np.pi * t)
+    split = _synthetic_cycle(theta, -0.04 * theta, 0.04, n)
+    medial = np.column_stack([np.zeros(n), 900.0 + 400.0 * np.sin(np.pi * t), np.zeros(n)])
+    lateral = np.column_stack([10.0 * np.ones(n), 5.0 * np.ones(n), np.zeros(n)])  # 11 N
+    split.force_N.update({"medial": medial, "lateral": lateral})
+    zero = np.zeros(n)
+    reaction = KneeReactionCycle(time_s=t, force_N=np.zeros((n, 3)), moment_Nm=np.zeros((n, 3)),
+                                 side="right", body_mass_kg=70.0,
+                                 pose={k: zero for k in POSE_KEYS}, source="synthetic")
+    chain = KneeTriboChain(ImplantGeometry.paper_marian2023())
+    inputs = chain.compartment_inputs(reaction_with_contact(reaction, split, cutoff_hz=None))
+    np.testing.assert_allclose(inputs.medial.load_N, np.linalg.norm(medial, axis=1))
+    np.testing.assert_allclose(inputs.lateral.load_N,
+                               np.maximum(np.linalg.norm(lateral, axis=1), chain.minimum_load_N))
+    u_fem, u_tib = contact_velocities(split, cutoff_hz=None)["medial"]
+    np.testing.assert_allclose(inputs.medial.u_tib_m_per_s, u_tib)
+    assert inputs.lift_off_fraction == {"medial": 0.0, "lateral": 1.0}  # under the floor
+    assert inputs.knee_split == "contact"
+    short = _synthetic_cycle(theta[:50], -0.04 * theta[:50], 0.04, 50)
+    with pytest.raises(InputError, match="every frame"):
+        reaction_with_contact(reaction, short)
