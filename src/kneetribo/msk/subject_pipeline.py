@@ -149,7 +149,7 @@ def _solve_cycle_step(folder: Path, *, models, motion, id_table, cycle, settings
                       data_root: Path, dm_path: Path, progress) -> dict:
     from kneetribo.msk.knee.equilibrium import TIBIOFEMORAL_SECONDARY
     from kneetribo.msk.knee.implant_knee import ImplantKnee
-    from kneetribo.msk.knee.subject_model import _split_cycle, frame_inputs, solve_cycle
+    from kneetribo.msk.knee.subject_model import cycle_contact_split, frame_inputs, solve_cycle
     from kneetribo.solvers.muscle_knee import RECRUITMENT_PRESETS, MuscleKneeSettings
 
     knee = ImplantKnee.from_dm(data_root, folder, model=models.ligaments, dm_path=dm_path)
@@ -159,7 +159,7 @@ def _solve_cycle_step(folder: Path, *, models, motion, id_table, cycle, settings
     solve_settings = MuscleKneeSettings(criterion=RECRUITMENT_PRESETS[settings.recruitment])
     out = solve_cycle(knee, times, names, q, u, gf, solve_settings, progress=progress)
     flex = q[:, names.index("knee_flex_r")]
-    split = _split_cycle(knee, times, flex, out, TIBIOFEMORAL_SECONDARY)
+    split = cycle_contact_split(knee, times, flex, out, TIBIOFEMORAL_SECONDARY)
     split.save_npz(folder / "contact.npz")
     np.savez_compressed(
         folder / "frames.npz", q_secondary=np.array(out["q_secondary"]),

@@ -142,8 +142,7 @@ class StudyProgress:
             self._last_draw = now
 
     def _tick(self) -> None:
-        interval = TICK_S if self.interactive else FILE_INTERVAL_S
-        while not self._stop.wait(interval):
+        while not self._stop.wait(self._interval):
             with self._lock:
                 self._draw()
 

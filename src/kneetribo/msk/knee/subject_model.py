@@ -114,7 +114,7 @@ def _add_couplers(source: Path, target: Path, sweep: dict) -> None:
     model.printToXML(str(target))
 
 
-def _drop_display_meshes(path: Path) -> None:
+def drop_display_meshes(path: Path) -> None:
     """Remove the display ``Mesh`` geometry (its files are not in the data; OpenSim would
     print one warning per missing file, ~300 lines, on every load)."""
     tree = ET.parse(path)
@@ -133,7 +133,7 @@ def write_models(folder: Path, *, dm_path: Path, data_dir: Path,
     lig = write_stripped_model(dm_path, folder, keep_ligaments=True, name="dm_ligaments.osim")
     write_stripped_model(dm_path, folder, keep_ligaments=False, name="dm_id.osim")
     for path in (lig, folder / "dm_id.osim"):
-        _drop_display_meshes(path)
+        drop_display_meshes(path)
     knee = ImplantKnee.from_dm(data_dir, folder, model=lig, dm_path=dm_path)
     sweep = _passive_sweep(knee, COUPLER_FLEXION_DEG, progress)
     _add_couplers(folder / "dm_id.osim", folder / "dm_ik.osim", sweep)
@@ -264,7 +264,8 @@ def ligament_groups(names) -> dict[str, list[int]]:
     return groups
 
 
-def _split_cycle(knee: ImplantKnee, times, flexion, out: dict, tf_names) -> ContactSplitCycle:
+def cycle_contact_split(knee: ImplantKnee, times, flexion, out: dict,
+                        tf_names) -> ContactSplitCycle:
     """The tibiofemoral part of a solved cycle as the contact split's record (so stage 2,
     the CoP-path velocities and the fluoroscopy comparison read it as they read that)."""
     n = len(times)

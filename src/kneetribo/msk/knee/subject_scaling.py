@@ -159,12 +159,12 @@ def restore_implant(dm_path: Path, scaled: Path, target: Path) -> dict[str, list
 def _scale_dm(folder: Path, *, dm_path: Path, static_trc: Path, mass_kg: float,
               height_m: float | None, labels: list[str]) -> dict:
     from kneetribo.msk.knee.model import write_stripped_model
-    from kneetribo.msk.knee.subject_model import _drop_display_meshes
+    from kneetribo.msk.knee.subject_model import drop_display_meshes
     from kneetribo.msk.scale_tool import scale_and_place
     from kneetribo.msk.scaling import attach_cluster_markers
 
     loadable = write_stripped_model(dm_path, folder, keep_ligaments=True, name="dm_loadable.osim")
-    _drop_display_meshes(loadable)
+    drop_display_meshes(loadable)
     _lock(loadable, folder / "dm_locked.osim", LOCKED_FOR_PLACEMENT, True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -190,10 +190,12 @@ def _scale_dm(folder: Path, *, dm_path: Path, static_trc: Path, mass_kg: float,
     implant = restore_implant(dm_path, folder / "unlocked.osim", folder / "subject_dm.osim")
     factors = {s.findtext("segment"): float(s.findtext("scales").split()[0])
                for s in ET.parse(folder / "scale_factors.xml").getroot().iter("Scale")}
-    return {"anatomical": sorted(anatomical), "markers_not_used": dropped,
+    info = {"anatomical": sorted(anatomical), "markers_not_used": dropped,
             "attached": attached, "static_window_s": list(window),
             "scale_factors": {b: f for b, f in factors.items() if not b.endswith("_offset")},
             "implant_frames_m": implant}
+    (folder / "dmscale.json").write_text(json.dumps(info, indent=1))
+    return info
 
 
 def scale_subject_model(cache: StepCache, dm_path: Path, static_trc: Path, *, mass_kg: float,
@@ -211,5 +213,4 @@ def scale_subject_model(cache: StepCache, dm_path: Path, static_trc: Path, *, ma
              f"{factors.get('femur_r', float('nan')):.3f}, tibia_r "
              f"{factors.get('tibia_r', float('nan')):.3f}; markers not used: "
              f"{', '.join(info.get('markers_not_used', [])) or 'none'}")
-    (step.folder / "dmscale.json").write_text(json.dumps(info, indent=1))
     return step.folder / "subject_dm.osim"
